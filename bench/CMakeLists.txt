@@ -1,0 +1,8 @@
+# Google Benchmark programs; results and commands go in BENCHMARKS.md.
+file(GLOB _bench_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(_src ${_bench_srcs})
+  get_filename_component(_name ${_src} NAME_WE)
+  add_executable(${_name} ${_src})
+  target_link_libraries(${_name} PRIVATE benchmark::benchmark olivia_model olivia_sim olivia_server)
+  olivia_target_defaults(${_name})
+endforeach()

@@ -1,0 +1,17 @@
+# olivia_target_defaults(<target>): the project's warning and optimisation flags.
+function(olivia_target_defaults target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-missing-field-initializers)
+  if(OLIVIA_NATIVE)
+    target_compile_options(${target} PRIVATE -march=native)
+  endif()
+endfunction()
+
+# olivia_library(<name> <folder-dir>): one static library per top-level folder,
+# public headers in <folder>/include/olivia/<folder>/, sources in <folder>/src/.
+function(olivia_library name)
+  file(GLOB _srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+  add_library(${name} STATIC ${_srcs})
+  target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  olivia_target_defaults(${name})
+endfunction()

@@ -1,0 +1,31 @@
+# Tests mirror sources: tests/<folder>/<name>_test.cpp becomes the executable
+# <folder>_<name>_test, discovered by ctest as "<folder>.<name>.<Suite>.<Test>".
+# A folder may add its own targets (Python parity scripts, fuzz smoke runs) in
+# tests/<folder>/extra.cmake.
+add_library(olivia_test_support STATIC support/test_support.cpp)
+target_include_directories(olivia_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(olivia_test_support PUBLIC GTest::gtest Threads::Threads)
+target_compile_definitions(olivia_test_support PUBLIC OLIVIA_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+                                                      OLIVIA_BINARY_DIR="${CMAKE_BINARY_DIR}")
+olivia_target_defaults(olivia_test_support)
+
+function(olivia_test_suite folder)
+  file(GLOB _srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cpp)
+  foreach(_src ${_srcs})
+    get_filename_component(_name ${_src} NAME_WE)
+    string(REGEX REPLACE "_test$" "" _short ${_name})
+    set(_exe ${folder}_${_name})
+    add_executable(${_exe} ${_src})
+    target_link_libraries(${_exe} PRIVATE olivia_test_support GTest::gtest_main ${ARGN})
+    olivia_target_defaults(${_exe})
+    gtest_discover_tests(${_exe} TEST_PREFIX "${folder}.${_short}." DISCOVERY_TIMEOUT 60
+                         PROPERTIES TIMEOUT 900)
+  endforeach()
+  include(${CMAKE_CURRENT_SOURCE_DIR}/${folder}/extra.cmake OPTIONAL)
+endfunction()
+
+olivia_test_suite(model olivia_model)
+olivia_test_suite(store olivia_store)
+olivia_test_suite(sim olivia_sim)
+olivia_test_suite(server olivia_server httplib::httplib)
+olivia_test_suite(client olivia_client olivia_server httplib::httplib)
