@@ -1,0 +1,422 @@
+// LiDAR I/O (lidar_io.hpp). The only file of olivia_model that includes PCL.
+//
+// PCD decoding is done in memory with PCL's PCDReader: readHeader() on an
+// std::istream, then readBodyASCII() on the same stream or readBodyBinary() on the
+// byte buffer (binary and binary_compressed). PCL trusts the header, so before PCL
+// sees the bytes a small pre-scan here checks the point count against the limit
+// (readHeader() allocates WIDTH x HEIGHT x point_step bytes) and that the binary
+// body is really as long as the header says (readBodyBinary() gets no length).
+// The x, y, z fields are then copied out by offset (FLOAT32 or FLOAT64, any
+// point_step, extra fields ignored).
+#include "olivia/model/lidar_io.hpp"
+
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/console/print.h>
+#include <pcl/io/pcd_io.h>
+
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "olivia/model/error.hpp"
+
+namespace olivia::model {
+namespace {
+
+[[noreturn]] void fail(ErrorKind kind, const std::string& message) { throw ModelError(kind, message); }
+
+// PCL reports problems on stderr as well as in return codes; the return codes are
+// enough here, so its console is quietened once.
+void quiet_pcl() {
+  static std::once_flag once;
+  std::call_once(once, [] { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); });
+}
+
+float load_f32_le(const char* p) {
+  std::uint32_t u;
+  std::memcpy(&u, p, 4);
+  if constexpr (std::endian::native == std::endian::big) u = __builtin_bswap32(u);
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+}
+
+void store_f32_le(char* p, float f) {
+  std::uint32_t u;
+  std::memcpy(&u, &f, 4);
+  if constexpr (std::endian::native == std::endian::big) u = __builtin_bswap32(u);
+  std::memcpy(p, &u, 4);
+}
+
+// What the pre-scan learns from a PCD header without trusting PCL with it.
+struct PcdPrescan {
+  std::uint64_t points = 0;
+  bool has_xyz = false;
+  std::string data;  // "ascii", "binary", "binary_compressed"
+};
+
+PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) {
+  PcdPrescan out;
+  std::uint64_t width = 0, height = 1, points = 0;
+  bool saw_points = false, saw_x = false, saw_y = false, saw_z = false;
+  std::size_t pos = 0;
+  const std::size_t header_limit = std::min<std::size_t>(bytes.size(), 1 << 16);
+  while (pos < header_limit) {
+    std::size_t end = bytes.find('\n', pos);
+    if (end == std::string_view::npos) end = bytes.size();
+    std::string line(bytes.substr(pos, end - pos));
+    pos = end + 1;
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    if (key == "FIELDS") {
+      std::string name;
+      while (ls >> name) {
+        saw_x |= name == "x";
+        saw_y |= name == "y";
+        saw_z |= name == "z";
+      }
+    } else if (key == "WIDTH") {
+      if (!(ls >> width)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad WIDTH");
+    } else if (key == "HEIGHT") {
+      if (!(ls >> height)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad HEIGHT");
+    } else if (key == "POINTS") {
+      if (!(ls >> points)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad POINTS");
+      saw_points = true;
+    } else if (key == "DATA") {
+      ls >> out.data;
+      if (width > (1ull << 32) || height > (1ull << 32))
+        fail(ErrorKind::kTooLarge, field + ": PCD header declares too many points");
+      out.points = saw_points ? std::max(points, width * height) : width * height;
+      out.has_xyz = saw_x && saw_y && saw_z;
+      return out;
+    }
+  }
+  fail(ErrorKind::kInvalidArgument, field + ": not a PCD file (no DATA line in the header)");
+}
+
+// Copies x, y, z out of a decoded PCLPointCloud2.
+PointCloud extract_xyz(const pcl::PCLPointCloud2& cloud, const std::string& field) {
+  int offset[3] = {-1, -1, -1};
+  std::uint8_t type[3] = {0, 0, 0};
+  const char* names[3] = {"x", "y", "z"};
+  for (const auto& f : cloud.fields) {
+    for (int k = 0; k < 3; ++k) {
+      if (f.name == names[k]) {
+        offset[k] = static_cast<int>(f.offset);
+        type[k] = f.datatype;
+      }
+    }
+  }
+  for (int k = 0; k < 3; ++k) {
+    if (offset[k] < 0) fail(ErrorKind::kInvalidArgument, field + ": PCD has no '" + names[k] + "' field");
+    if (type[k] != pcl::PCLPointField::FLOAT32 && type[k] != pcl::PCLPointField::FLOAT64)
+      fail(ErrorKind::kUnsupported,
+           field + ": PCD field '" + names[k] + "' must be float32 or float64 (TYPE F, SIZE 4 or 8)");
+    const std::size_t size = type[k] == pcl::PCLPointField::FLOAT32 ? 4 : 8;
+    if (static_cast<std::size_t>(offset[k]) + size > cloud.point_step)
+      fail(ErrorKind::kInvalidArgument, field + ": PCD field '" + names[k] + "' lies outside a point");
+  }
+  const std::size_t n = static_cast<std::size_t>(cloud.width) * cloud.height;
+  if (cloud.data.size() < n * cloud.point_step)
+    fail(ErrorKind::kInvalidArgument, field + ": PCD body is shorter than its header says");
+  PointCloud out(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint8_t* p = cloud.data.data() + i * cloud.point_step;
+    for (int k = 0; k < 3; ++k) {
+      if (type[k] == pcl::PCLPointField::FLOAT32) {
+        float v;
+        std::memcpy(&v, p + offset[k], 4);
+        out[i][k] = v;
+      } else {
+        double v;
+        std::memcpy(&v, p + offset[k], 8);
+        out[i][k] = static_cast<float>(v);
+      }
+    }
+  }
+  return out;
+}
+
+// A PCLPointCloud2 with three packed float32 fields, as PCL writes it.
+pcl::PCLPointCloud2 to_pcl(const PointCloud& cloud) {
+  pcl::PCLPointCloud2 out;
+  out.height = 1;
+  out.width = static_cast<std::uint32_t>(cloud.size());
+  const char* names[3] = {"x", "y", "z"};
+  for (int k = 0; k < 3; ++k) {
+    pcl::PCLPointField f;
+    f.name = names[k];
+    f.offset = static_cast<std::uint32_t>(4 * k);
+    f.datatype = pcl::PCLPointField::FLOAT32;
+    f.count = 1;
+    out.fields.push_back(f);
+  }
+  out.point_step = 12;
+  out.row_step = 12 * out.width;
+  out.is_bigendian = false;
+  out.is_dense = true;
+  out.data.resize(12 * cloud.size());
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    for (int k = 0; k < 3; ++k) std::memcpy(out.data.data() + 12 * i + 4 * k, &cloud[i][k], 4);
+  }
+  return out;
+}
+
+std::string read_bytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(ErrorKind::kIo, "lidar: cannot open " + path.string());
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) fail(ErrorKind::kIo, "lidar: cannot read " + path.string());
+  return std::move(ss).str();
+}
+
+}  // namespace
+
+std::size_t check_points(PointCloud& cloud, const LidarDecodeOptions& options) {
+  std::size_t dropped = 0;
+  if (options.drop_nonfinite) {
+    std::size_t w = 0;
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      const auto& p = cloud[i];
+      if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])) cloud[w++] = p;
+    }
+    dropped = cloud.size() - w;
+    cloud.resize(w);
+  } else {
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      for (int k = 0; k < 3; ++k) {
+        if (!std::isfinite(cloud[i][k]))
+          fail(ErrorKind::kInvalidArgument, options.field + ".points[" + std::to_string(i) + "][" +
+                                                std::to_string(k) + "] is not a finite number");
+      }
+    }
+  }
+  if (cloud.size() > options.max_points)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(cloud.size()) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+  return dropped;
+}
+
+PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options) {
+  quiet_pcl();
+  const PcdPrescan pre = prescan_pcd_header(bytes, options.field);
+  if (pre.points > options.max_points && !options.drop_nonfinite)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(pre.points) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+  // An organised cloud with NaNs may shrink below the limit after dropping, but
+  // never allocate more than 4x the limit for it.
+  if (pre.points > 4 * options.max_points)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(pre.points) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+  if (!pre.has_xyz)
+    fail(ErrorKind::kInvalidArgument, options.field + ": PCD must have fields x, y and z");
+
+  std::istringstream stream{std::string(bytes), std::ios::in | std::ios::binary};
+  pcl::PCDReader reader;
+  pcl::PCLPointCloud2 cloud;
+  Eigen::Vector4f origin;
+  Eigen::Quaternionf orientation;
+  int version = 0, data_type = 0;
+  unsigned int data_idx = 0;
+  if (reader.readHeader(stream, cloud, origin, orientation, version, data_type, data_idx) < 0)
+    fail(ErrorKind::kInvalidArgument, options.field + ": PCD header could not be parsed");
+  int rc = 0;
+  if (data_type == 0) {
+    stream.clear();
+    stream.seekg(data_idx);
+    rc = reader.readBodyASCII(stream, cloud, version);
+  } else {
+    const std::size_t body = bytes.size() > data_idx ? bytes.size() - data_idx : 0;
+    if (data_type == 1 && body < cloud.data.size())
+      fail(ErrorKind::kInvalidArgument, options.field + ": PCD binary body has " +
+                                            std::to_string(body) + " bytes, the header needs " +
+                                            std::to_string(cloud.data.size()));
+    if (data_type == 2) {
+      if (body < 8) fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body is truncated");
+      std::uint32_t compressed = 0;
+      std::memcpy(&compressed, bytes.data() + data_idx, 4);
+      if (body - 8 < compressed)
+        fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body is truncated");
+    }
+    rc = reader.readBodyBinary(reinterpret_cast<const unsigned char*>(bytes.data()), cloud, version,
+                               data_type == 2, data_idx);
+  }
+  if (rc < 0) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
+  PointCloud out = extract_xyz(cloud, options.field);
+  check_points(out, options);
+  return out;
+}
+
+PointCloud decode_xyz_f32(std::string_view bytes, const LidarDecodeOptions& options) {
+  if (bytes.size() % 12 != 0)
+    fail(ErrorKind::kInvalidArgument, options.field + ": expected float32 xyz triples, got " +
+                                          std::to_string(bytes.size()) + " bytes");
+  const std::size_t n = bytes.size() / 12;
+  if (n > options.max_points && !options.drop_nonfinite)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(n) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+  PointCloud out(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) out[i][k] = load_f32_le(bytes.data() + 12 * i + 4 * k);
+  check_points(out, options);
+  return out;
+}
+
+PointCloud decode_json_points(const nlohmann::json& j, const LidarDecodeOptions& options) {
+  const nlohmann::json* arr = &j;
+  std::string base = options.field;
+  if (j.is_object()) {
+    if (!j.contains("points"))
+      fail(ErrorKind::kInvalidArgument, options.field + ": expected an array of [x, y, z] or {\"points\": [...]}");
+    arr = &j.at("points");
+    base += ".points";
+  }
+  if (!arr->is_array()) fail(ErrorKind::kInvalidArgument, base + ": expected an array of [x, y, z]");
+  if (arr->size() > options.max_points && !options.drop_nonfinite)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(arr->size()) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+  PointCloud out;
+  out.reserve(arr->size());
+  for (std::size_t i = 0; i < arr->size(); ++i) {
+    const auto& p = (*arr)[i];
+    if (!p.is_array() || p.size() != 3)
+      fail(ErrorKind::kInvalidArgument, base + "[" + std::to_string(i) + "]: expected [x, y, z]");
+    Point3f q;
+    for (int k = 0; k < 3; ++k) {
+      if (!p[k].is_number())
+        fail(ErrorKind::kInvalidArgument,
+             base + "[" + std::to_string(i) + "][" + std::to_string(k) + "] is not a number");
+      q[k] = static_cast<float>(p[k].get<double>());
+    }
+    out.push_back(q);
+  }
+  LidarDecodeOptions o = options;
+  if (j.is_object()) o.field = options.field;  // check_points appends ".points[i]"
+  check_points(out, o);
+  return out;
+}
+
+LidarFormat lidar_format_from_content_type(std::string_view ct) {
+  const auto semi = ct.find(';');
+  if (semi != std::string_view::npos) ct = ct.substr(0, semi);
+  while (!ct.empty() && ct.back() == ' ') ct.remove_suffix(1);
+  if (ct == "application/x-pcd" || ct == "application/pcd" || ct == "text/x-pcd") return LidarFormat::kPcd;
+  if (ct == "application/octet-stream" || ct == "application/x-xyz-f32") return LidarFormat::kXyzF32;
+  if (ct == "application/json") return LidarFormat::kJson;
+  return LidarFormat::kAuto;
+}
+
+PointCloud decode_lidar(std::string_view bytes, LidarFormat format, const LidarDecodeOptions& options) {
+  if (format == LidarFormat::kAuto) {
+    std::size_t i = 0;
+    while (i < bytes.size() && (bytes[i] == ' ' || bytes[i] == '\n' || bytes[i] == '\r' || bytes[i] == '\t')) ++i;
+    const std::string_view rest = bytes.substr(i);
+    if (rest.starts_with("#") || rest.starts_with("VERSION") || rest.starts_with("FIELDS"))
+      format = LidarFormat::kPcd;
+    else if (rest.starts_with("[") || rest.starts_with("{"))
+      format = LidarFormat::kJson;
+    else
+      format = LidarFormat::kXyzF32;
+  }
+  switch (format) {
+    case LidarFormat::kPcd: return decode_pcd(bytes, options);
+    case LidarFormat::kXyzF32: return decode_xyz_f32(bytes, options);
+    case LidarFormat::kJson: {
+      nlohmann::json j = nlohmann::json::parse(bytes, nullptr, /*allow_exceptions=*/false);
+      if (j.is_discarded()) fail(ErrorKind::kInvalidArgument, options.field + ": not valid JSON");
+      return decode_json_points(j, options);
+    }
+    case LidarFormat::kAuto: break;
+  }
+  fail(ErrorKind::kInternal, "lidar: unreachable format");
+}
+
+std::string encode_pcd(const PointCloud& cloud, PcdEncoding encoding) {
+  quiet_pcl();
+  const pcl::PCLPointCloud2 pc = to_pcl(cloud);
+  const Eigen::Vector4f origin = Eigen::Vector4f::Zero();
+  const Eigen::Quaternionf orientation = Eigen::Quaternionf::Identity();
+  pcl::PCDWriter writer;
+  if (encoding == PcdEncoding::kBinaryCompressed) {
+    std::ostringstream os(std::ios::out | std::ios::binary);
+    if (writer.writeBinaryCompressed(os, pc, origin, orientation) < 0)
+      fail(ErrorKind::kInternal, "lidar: PCL could not compress the cloud");
+    return std::move(os).str();
+  }
+  if (encoding == PcdEncoding::kBinary) {
+    std::string out = writer.generateHeaderBinary(pc, origin, orientation);
+    out += "DATA binary\n";  // PCL's writeBinary() adds this line itself
+    out.append(reinterpret_cast<const char*>(pc.data.data()), pc.data.size());
+    return out;
+  }
+  std::string out = writer.generateHeaderASCII(pc, origin, orientation);
+  out += "DATA ascii\n";
+  char line[96];
+  for (const auto& p : cloud) {
+    // %.9g: enough digits that every float32 reads back exactly.
+    const int n = std::snprintf(line, sizeof line, "%.9g %.9g %.9g\n", p[0], p[1], p[2]);
+    out.append(line, static_cast<std::size_t>(n));
+  }
+  return out;
+}
+
+std::string encode_xyz_f32(const PointCloud& cloud) {
+  std::string out(12 * cloud.size(), '\0');
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    for (int k = 0; k < 3; ++k) store_f32_le(out.data() + 12 * i + 4 * k, cloud[i][k]);
+  return out;
+}
+
+void write_pcd(const std::filesystem::path& path, const PointCloud& cloud, PcdEncoding encoding) {
+  quiet_pcl();
+  const pcl::PCLPointCloud2 pc = to_pcl(cloud);
+  const Eigen::Vector4f origin = Eigen::Vector4f::Zero();
+  const Eigen::Quaternionf orientation = Eigen::Quaternionf::Identity();
+  std::filesystem::path tmp = path;
+  tmp += ".tmp";
+  pcl::PCDWriter writer;
+  int rc = 0;
+  if (cloud.empty()) {
+    // PCL refuses to write an empty cloud; an empty scan is still a valid sample.
+    std::ofstream out(tmp, std::ios::binary);
+    out << encode_pcd(cloud, encoding == PcdEncoding::kAscii ? PcdEncoding::kAscii : PcdEncoding::kBinary);
+    rc = out ? 0 : -1;
+  } else if (encoding == PcdEncoding::kAscii) {
+    rc = writer.writeASCII(tmp.string(), pc, origin, orientation, 9);
+  } else if (encoding == PcdEncoding::kBinary) {
+    rc = writer.writeBinary(tmp.string(), pc, origin, orientation);
+  } else {
+    rc = writer.writeBinaryCompressed(tmp.string(), pc, origin, orientation);
+  }
+  if (rc < 0) fail(ErrorKind::kIo, "lidar: cannot write " + path.string());
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) fail(ErrorKind::kIo, "lidar: cannot rename to " + path.string() + ": " + ec.message());
+}
+
+PointCloud read_pcd(const std::filesystem::path& path, const LidarDecodeOptions& options) {
+  return decode_pcd(read_bytes(path), options);
+}
+
+PointCloud read_lidar_file(const std::filesystem::path& path, const LidarDecodeOptions& options) {
+  const std::string ext = path.extension().string();
+  const std::string bytes = read_bytes(path);
+  if (ext == ".pcd") return decode_pcd(bytes, options);
+  if (ext == ".json") return decode_lidar(bytes, LidarFormat::kJson, options);
+  return decode_xyz_f32(bytes, options);
+}
+
+}  // namespace olivia::model
