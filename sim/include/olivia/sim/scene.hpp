@@ -63,6 +63,7 @@ struct Marking {
   bool on_floor = true;     // false: a sign on a stand or wall at sign_height
   double sign_height = 1.2;
   Color color{240, 200, 0};
+  double size = 0.6;        // m: a floor marking's half-extent (wet_floor: the area to keep off)
 };
 
 enum class MobilityAid { kNone, kCane, kWalker, kWheelchair };

@@ -1,0 +1,70 @@
+// The expert: a planner that knows the people's future motion (it rolls a copy
+// of the world forward) and follows North American social norms: keep right,
+// pass groups around and not through them, keep a personal distance, give right
+// of way to vulnerable people, slow down at blind corners, yield in doorways,
+// follow when passing is unsafe, and obey visual cues (keep_right sign, wet_floor
+// area, closed door).
+//
+// Planning: a lattice of candidates over the 4 s horizon, each a target lateral
+// offset from the scenario's route (reached by a smooth blend) times a speed
+// profile; every candidate is rolled out as 11 poses at dt 0.4 s and scored
+// against the predicted people with social costs; the cheapest wins. The action
+// label follows a fixed rule from the chosen candidate (label_action below).
+#pragma once
+
+#include "olivia/sim/scene.hpp"
+#include "olivia/sim/world.hpp"
+
+namespace olivia::sim {
+
+struct ExpertConfig {
+  double dt = 0.4;                  // s between trajectory poses
+  double v_max = 1.0;               // m/s (Jackal-like)
+  double a_max = 1.0;               // m/s^2
+  double comfort_gap = 1.0;         // m edge to edge preferred from an adult
+  double vulnerable_gap = 1.7;      // m preferred from a child or a person with a mobility aid
+  double min_gap = 0.5;             // m edge to edge below which a candidate is heavily penalised
+  double group_margin = 0.5;        // m kept outside a static group's circle
+  double wall_clearance = 0.15;     // m edge to wall below which a candidate is rejected
+  double blind_corner_speed = 0.45; // m/s near a blind corner
+  double blind_corner_radius = 2.5; // m
+  double keep_right_offset = 0.45;  // m right of the lane centre to keep to (further with a sign)
+  // Visual cues: when false the expert is "blind" to what only a camera shows
+  // (mobility aids and children, keep_right signs, wet_floor markings, the way
+  // people face); used to measure how much the image matters.
+  bool use_visual_cues = true;
+};
+
+struct ExpertPlan {
+  Trajectory trajectory{};   // robot frame of the current pose, pose 0 = (0, 0, 0)
+  Action action = Action::kContinueStraight;
+  double v = 0, omega = 0;   // the first command of the chosen candidate
+  double cost = 0;
+  double target_offset = 0;  // m, chosen lateral offset from the route (left positive)
+  double speed = 0;          // m/s, chosen cruise speed
+};
+
+// Plans from the current state of `world` (its robot, people and intentions).
+// `previous` (optional) is the last plan, for hysteresis in closed loop.
+ExpertPlan expert_plan(const World& world, const ExpertConfig& config = {},
+                       const ExpertPlan* previous = nullptr);
+
+// The deterministic action rule: from the chosen trajectory (robot frame), the
+// route's own turn over the horizon (radians, left positive), the offset change
+// (m, left positive), the cruise speed and whether someone ahead walks the same
+// way within reach:
+//   mean speed < 0.15 m/s                      -> stop_and_yield
+//   route turn > 0.6 rad and the path turns    -> turn_left / turn_right
+//   |offset change| >= 0.3 m                   -> veer_left / veer_right
+//   slower than 0.75 v_max with a leader ahead -> follow
+//   slower than 0.75 v_max                     -> slow_down
+//   otherwise                                  -> continue_straight
+Action label_action(const Trajectory& trajectory, double dt, double route_turn,
+                    double offset_change, bool leader_ahead, double v_max);
+
+// Rolls people forward with the robot following `robot_traj` (robot frame of the
+// current pose, dt apart); returns the people at each of the 11 poses' times.
+std::vector<std::vector<Person>> predict_people(const World& world, const Trajectory& robot_traj,
+                                                double dt);
+
+}  // namespace olivia::sim

@@ -1,0 +1,220 @@
+#include "olivia/sim/world.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace olivia::sim {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double wrap_angle(double a) {
+  while (a > kPi) a -= 2 * kPi;
+  while (a < -kPi) a += 2 * kPi;
+  return a;
+}
+
+constexpr double kArrive = 0.35;        // m, a waypoint counts as reached
+constexpr double kArriveFinal = 0.12;   // m, the last waypoint (people stop there)
+constexpr double kTurnRate = 5.0;       // rad/s a body turns towards its motion
+constexpr double kWallRange = 2.0;      // m, walls farther away exert nothing
+
+}  // namespace
+
+World::World(Scene scene, std::vector<PersonIntent> intents, ScenarioInfo info, WorldConfig config)
+    : scene_(std::move(scene)),
+      intents_(std::move(intents)),
+      info_(std::move(info)),
+      config_(config) {
+  if (intents_.size() != scene_.people.size())
+    throw SimError(ErrorKind::kInvalidArgument, "World: one PersonIntent per person is required");
+  if (!(config_.dt > 0)) throw SimError(ErrorKind::kInvalidArgument, "World: dt must be > 0");
+  for (auto& in : intents_) in.wait.resize(in.waypoints.size(), 0.0);
+  refresh_obstacles();
+  update_groups();
+}
+
+void World::refresh_obstacles() { obstacles_ = obstacle_segments(scene_); }
+
+void World::step(int n) {
+  for (int i = 0; i < n; ++i) step();
+}
+
+void World::step() {
+  const double dt = config_.dt;
+  const SocialForceParams& p = config_.force;
+  update_queues();
+  auto& people = scene_.people;
+  const std::size_t n = people.size();
+  std::vector<Vec2> acc(n, Vec2::Zero());
+  const Vec2 robot_pos(scene_.robot.pose.x, scene_.robot.pose.y);
+
+  for (std::size_t i = 0; i < n; ++i) {
+    Person& me = people[i];
+    PersonIntent& in = intents_[i];
+    if (in.stationary) continue;
+    // Goal-driving force towards the current waypoint.
+    Vec2 desired = Vec2::Zero();
+    if (in.wait_left > 0) {
+      in.wait_left -= dt;
+    } else if (in.next < in.waypoints.size()) {
+      const bool last = in.next + 1 == in.waypoints.size() && !in.loop;
+      Vec2 to = in.waypoints[in.next] - me.pos;
+      double dist = to.norm();
+      if (dist < (last ? kArriveFinal : kArrive)) {
+        in.wait_left = in.wait[in.next];
+        if (!last) {
+          in.next = in.loop ? (in.next + 1) % in.waypoints.size() : in.next + 1;
+          to = in.waypoints[in.next] - me.pos;
+          dist = to.norm();
+        }
+      }
+      if (dist > 1e-6 && in.wait_left <= 0) {
+        const double slow = last ? std::min(1.0, dist / 0.8) : 1.0;
+        desired = in.desired_speed * slow * to / dist;
+      }
+    }
+    Vec2 f = (desired - me.vel) / in.relaxation;
+    const Vec2 e = me.vel.norm() > 0.05 ? Vec2(me.vel.normalized())
+                                         : Vec2(std::cos(me.heading), std::sin(me.heading));
+    // Other people.
+    for (std::size_t j = 0; j < n; ++j) {
+      if (j == i) continue;
+      const Person& o = people[j];
+      if ((o.pos - me.pos).squaredNorm() > p.interaction_range * p.interaction_range) continue;
+      const bool same_group = me.group >= 0 && me.group == o.group;
+      const double a = same_group ? 0.3 * p.a_people : p.a_people;
+      f += agent_repulsion(me.pos, e, o.pos, me.radius + o.radius, a, p.b_people, p.lambda,
+                           p.body_k);
+    }
+    // The robot, one more agent to avoid.
+    f += agent_repulsion(me.pos, e, robot_pos, me.radius + scene_.robot.radius, p.a_robot,
+                         p.b_robot, p.lambda, p.body_k);
+    // Walls, closed doors, objects.
+    for (const auto& s : obstacles_) {
+      if (segment_distance(me.pos, s.a, s.b) > kWallRange) continue;
+      f += wall_repulsion(me.pos, me.radius, s, p.a_wall, p.b_wall, p.body_k);
+    }
+    // Moving groups hold together.
+    if (me.group >= 0 && me.group < static_cast<int>(scene_.groups.size()) &&
+        scene_.groups[me.group].moving) {
+      Vec2 c = Vec2::Zero();
+      int count = 0;
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j != i && people[j].group == me.group) {
+          c += people[j].pos;
+          ++count;
+        }
+      }
+      if (count > 0) {
+        c /= count;
+        const double spread = 0.45 * count + 0.35;
+        const Vec2 d = c - me.pos;
+        const double dn = d.norm();
+        if (dn > spread) f += p.group_k * (dn - spread) * d / dn;
+      }
+    }
+    acc[i] = f;
+  }
+
+  for (std::size_t i = 0; i < n; ++i) {
+    Person& me = people[i];
+    const PersonIntent& in = intents_[i];
+    if (in.stationary) {
+      me.vel = Vec2::Zero();
+      me.walking = false;
+      continue;
+    }
+    me.vel += acc[i] * dt;
+    const double vmax = p.max_speed_factor * in.desired_speed;
+    const double sp = me.vel.norm();
+    if (sp > vmax) me.vel *= vmax / sp;
+    Vec2 next = me.pos + me.vel * dt;
+    // No one walks through a wall: push back out of any segment closer than the body.
+    for (const auto& s : obstacles_) {
+      const Vec2 q = closest_on_segment(next, s.a, s.b);
+      const Vec2 d = next - q;
+      const double dist = d.norm();
+      const double keep = 0.8 * me.radius;
+      if (dist < keep) {
+        // Crossing check: if the segment lies between old and new positions, stay put.
+        const Vec2 nrm = dist > 1e-9 ? Vec2(d / dist) : Vec2((me.pos - q).normalized());
+        next = q + keep * nrm;
+        const double vn = me.vel.dot(nrm);
+        if (vn < 0) me.vel -= vn * nrm;
+      }
+    }
+    me.pos = next;
+    const double speed = me.vel.norm();
+    me.walking = speed > 0.15;
+    if (speed > 0.15) {
+      const double target = std::atan2(me.vel.y(), me.vel.x());
+      const double diff = wrap_angle(target - me.heading);
+      const double maxd = kTurnRate * dt;
+      me.heading = wrap_angle(me.heading + std::clamp(diff, -maxd, maxd));
+    }
+  }
+  update_groups();
+  scene_.time += dt;
+}
+
+void World::update_groups() {
+  for (std::size_t g = 0; g < scene_.groups.size(); ++g) {
+    Group& grp = scene_.groups[g];
+    Vec2 c = Vec2::Zero();
+    int count = 0;
+    for (const auto& person : scene_.people) {
+      if (person.group == static_cast<int>(g)) {
+        c += person.pos;
+        ++count;
+      }
+    }
+    if (count == 0) continue;
+    c /= count;
+    double r = 0;
+    for (const auto& person : scene_.people) {
+      if (person.group == static_cast<int>(g)) r = std::max(r, (person.pos - c).norm() + person.radius);
+    }
+    grp.center = c;
+    grp.radius = r + 0.1;
+  }
+}
+
+void World::update_queues() {
+  for (auto& q : queues_) {
+    q.timer += config_.dt;
+    if (q.members.empty() || q.timer < q.service_time) continue;
+    const int front = q.members.front();
+    if ((scene_.people[front].pos - q.head).norm() > 0.5) continue;  // not served yet
+    q.timer = 0;
+    PersonIntent& leaving = intents_[front];
+    leaving.waypoints = {q.exit};
+    leaving.wait = {0.0};
+    leaving.next = 0;
+    leaving.wait_left = 0;
+    q.members.erase(q.members.begin());
+    for (std::size_t k = 0; k < q.members.size(); ++k) {
+      PersonIntent& in = intents_[q.members[k]];
+      in.waypoints = {q.head - q.dir * (q.spacing * static_cast<double>(k))};
+      in.wait = {0.0};
+      in.next = 0;
+      in.wait_left = 0;
+    }
+  }
+}
+
+double robot_person_gap(const Robot& robot, const Person& person) {
+  return (Vec2(robot.pose.x, robot.pose.y) - person.pos).norm() - robot.radius - person.radius;
+}
+
+bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles) {
+  const Vec2 c(robot.pose.x, robot.pose.y);
+  for (const auto& s : obstacles) {
+    if (segment_distance(c, s.a, s.b) < robot.radius - 1e-3) return true;
+  }
+  return false;
+}
+
+}  // namespace olivia::sim
