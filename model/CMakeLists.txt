@@ -9,3 +9,7 @@ target_link_libraries(olivia_model
   PRIVATE ${OpenCV_LIBS} ${PCL_LIBRARIES})
 target_include_directories(olivia_model SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS})
 target_compile_definitions(olivia_model PRIVATE ${PCL_DEFINITIONS} EIGEN_NO_DEBUG)
+# Eigen's matrix products use OpenMP threads (olivia::model::set_num_threads).
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(olivia_model PUBLIC OpenMP::OpenMP_CXX)
+endif()
