@@ -2,7 +2,7 @@
 # <folder>_<name>_test, discovered by ctest as "<folder>.<name>.<Suite>.<Test>".
 # A folder may add its own targets (Python parity scripts, fuzz smoke runs) in
 # tests/<folder>/extra.cmake.
-add_library(olivia_test_support STATIC support/test_support.cpp)
+add_library(olivia_test_support STATIC support/test_support.cpp support/process.cpp)
 target_include_directories(olivia_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
 target_link_libraries(olivia_test_support PUBLIC GTest::gtest Threads::Threads)
 target_compile_definitions(olivia_test_support PUBLIC OLIVIA_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -1,0 +1,77 @@
+// oliviad's configuration: one struct, every option declared once (flag, env var,
+// default, help) in server/src/config.cpp's option table. Validate, then apply.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace olivia::server {
+
+enum class LogLevel { kDebug, kInfo, kWarn, kError };
+
+struct ServerConfig {
+  // Where and how to listen.
+  std::string host = "127.0.0.1";
+  int port = 8080;               // 0 = pick a free port (tests)
+  int threads = 8;               // HTTP worker threads
+  // Data and model.
+  std::string data_dir = "./var";    // SQLite store, blobs and model versions
+  std::string model_dir;             // empty = the active version in the store, else the default
+  std::string tokens_file;           // optional file of "role name token" lines
+  LogLevel log_level = LogLevel::kInfo;
+  // Limits (past them: 413 or 400, never a crash).
+  std::int64_t max_body_bytes = 16 << 20;
+  std::int64_t max_image_pixels = 16'000'000;
+  std::int64_t max_lidar_points = 200'000;
+  int max_batch = 64;            // images or texts per embed call
+  int max_k = 100;               // retrieval top-k
+  int max_list_limit = 500;      // ?limit= cap on list routes
+  int plan_queue_depth = 64;     // plans admitted at once; past it 429 with Retry-After
+  int keep_alive_seconds = 5;    // idle keep-alive connections are closed after this
+  int read_timeout_seconds = 10;
+  int drain_seconds = 0;         // after SIGTERM: answer /readyz 503 this long before stopping
+  // Lifelong learning.
+  int llu_batch = 50;            // |B|: accepted captions that trigger an llu_update job
+  double llu_sample = 1.0;       // share of plan frames kept in the buffer
+  double llu_dedup_cosine = 0.98;  // frames closer than this to a buffered one are dropped
+  int bank_size = 2000;          // seed captions in D_T
+  // Teacher VLM (OpenAI-compatible chat completions); empty URL = operators caption.
+  std::string teacher_url;
+  std::string teacher_model = "gpt-4o";
+  std::string teacher_key_env = "OLIVIA_TEACHER_API_KEY";
+
+  bool loopback() const;
+  std::string listen() const { return host + ":" + std::to_string(port); }
+};
+
+// One declared option.
+struct OptionInfo {
+  std::string flag;     // "--listen"
+  std::string env;      // "OLIVIA_LISTEN"
+  std::string metavar;  // "HOST:PORT"
+  std::string default_value;
+  std::string help;
+};
+const std::vector<OptionInfo>& option_table();
+
+struct ParseResult {
+  ServerConfig config;
+  std::vector<std::string> errors;  // every problem, one line each
+  bool help = false;
+};
+
+// Reads options from the environment first, then argv (argv wins), then validates.
+// argv excludes the program name.
+ParseResult parse_config(const std::vector<std::string>& args,
+                         const std::map<std::string, std::string>& env);
+std::map<std::string, std::string> process_environment();
+
+// Every problem with a config, one line each; empty when valid.
+std::vector<std::string> validate(const ServerConfig& c);
+
+std::string help_text();  // the option table formatted for --help
+const char* log_level_name(LogLevel l);
+
+}  // namespace olivia::server

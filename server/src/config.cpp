@@ -1,0 +1,271 @@
+#include "olivia/server/config.hpp"
+
+#include <charconv>
+#include <filesystem>
+#include <functional>
+#include <sstream>
+
+extern char** environ;
+
+namespace olivia::server {
+
+namespace {
+
+// Parses a whole string as a number; returns an error message or "".
+template <class T>
+std::string parse_number(const std::string& s, T& out, T lo, T hi) {
+  T v{};
+  const char* end = s.data() + s.size();
+  auto [p, ec] = std::from_chars(s.data(), end, v);
+  if (ec != std::errc() || p != end) return "'" + s + "' is not a number";
+  if (v < lo || v > hi) {
+    std::ostringstream os;
+    os << s << " is out of range [" << lo << ", " << hi << "]";
+    return os.str();
+  }
+  out = v;
+  return "";
+}
+
+struct Option {
+  OptionInfo info;
+  std::function<std::string(ServerConfig&, const std::string&)> set;  // "" or an error
+  std::function<std::string(const ServerConfig&)> get;
+};
+
+template <class T>
+Option number(std::string flag, std::string env, std::string help, T ServerConfig::*field, T lo,
+              T hi) {
+  return {{flag, env, "N", "", help},
+          [=](ServerConfig& c, const std::string& v) { return parse_number(v, c.*field, lo, hi); },
+          [=](const ServerConfig& c) {
+            std::ostringstream os;
+            os << c.*field;
+            return os.str();
+          }};
+}
+
+Option text(std::string flag, std::string env, std::string metavar, std::string help,
+            std::string ServerConfig::*field) {
+  return {{flag, env, metavar, "", help},
+          [=](ServerConfig& c, const std::string& v) {
+            c.*field = v;
+            return std::string();
+          },
+          [=](const ServerConfig& c) { return c.*field; }};
+}
+
+const std::vector<Option>& options() {
+  static const std::vector<Option> table = [] {
+    std::vector<Option> t;
+    t.push_back({{"--listen", "OLIVIA_LISTEN", "HOST:PORT", "", "address to serve on"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   auto colon = v.rfind(':');
+                   if (colon == std::string::npos || colon == 0) {
+                     return "'" + v + "' is not HOST:PORT";
+                   }
+                   c.host = v.substr(0, colon);
+                   if (c.host.size() > 2 && c.host.front() == '[' && c.host.back() == ']') {
+                     c.host = c.host.substr(1, c.host.size() - 2);
+                   }
+                   return parse_number(v.substr(colon + 1), c.port, 0, 65535);
+                 },
+                 [](const ServerConfig& c) { return c.listen(); }});
+    t.push_back(text("--data", "OLIVIA_DATA", "DIR",
+                     "data directory: SQLite store, image blobs, model versions", &ServerConfig::data_dir));
+    t.push_back(text("--model", "OLIVIA_MODEL", "DIR",
+                     "model version directory to serve (default: the store's active version, "
+                     "else the bundled default model)",
+                     &ServerConfig::model_dir));
+    t.push_back(text("--tokens", "OLIVIA_TOKENS", "FILE",
+                     "API tokens file, one 'role name token' a line (roles: robot, operator, "
+                     "admin); required when not bound to loopback unless tokens exist in the store",
+                     &ServerConfig::tokens_file));
+    t.push_back(number("--threads", "OLIVIA_THREADS", "HTTP worker threads", &ServerConfig::threads, 1, 256));
+    t.push_back({{"--log-level", "OLIVIA_LOG_LEVEL", "LEVEL", "", "debug, info, warn or error"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   if (v == "debug") c.log_level = LogLevel::kDebug;
+                   else if (v == "info") c.log_level = LogLevel::kInfo;
+                   else if (v == "warn") c.log_level = LogLevel::kWarn;
+                   else if (v == "error") c.log_level = LogLevel::kError;
+                   else return "'" + v + "' is not one of debug, info, warn, error";
+                   return "";
+                 },
+                 [](const ServerConfig& c) { return std::string(log_level_name(c.log_level)); }});
+    t.push_back(number<std::int64_t>("--max-body-bytes", "OLIVIA_MAX_BODY_BYTES",
+                                     "largest request body accepted (413 past it)",
+                                     &ServerConfig::max_body_bytes, 1024, std::int64_t(1) << 32));
+    t.push_back(number<std::int64_t>("--max-image-pixels", "OLIVIA_MAX_IMAGE_PIXELS",
+                                     "largest image (width x height) decoded",
+                                     &ServerConfig::max_image_pixels, 1024, 1'000'000'000));
+    t.push_back(number<std::int64_t>("--max-lidar-points", "OLIVIA_MAX_LIDAR_POINTS",
+                                     "most LiDAR points in one request",
+                                     &ServerConfig::max_lidar_points, 1, 100'000'000));
+    t.push_back(number("--max-batch", "OLIVIA_MAX_BATCH", "most images or texts in one embed call",
+                       &ServerConfig::max_batch, 1, 4096));
+    t.push_back(number("--max-k", "OLIVIA_MAX_K", "largest k for retrieval", &ServerConfig::max_k, 1, 10000));
+    t.push_back(number("--max-list-limit", "OLIVIA_MAX_LIST_LIMIT", "cap on ?limit= for lists",
+                       &ServerConfig::max_list_limit, 1, 100000));
+    t.push_back(number("--plan-queue", "OLIVIA_PLAN_QUEUE",
+                       "plan requests admitted at once; past it 429 with Retry-After",
+                       &ServerConfig::plan_queue_depth, 1, 100000));
+    t.push_back(number("--keep-alive", "OLIVIA_KEEP_ALIVE",
+                       "seconds an idle keep-alive connection may hold a worker",
+                       &ServerConfig::keep_alive_seconds, 0, 3600));
+    t.push_back(number("--read-timeout", "OLIVIA_READ_TIMEOUT", "seconds to read one request",
+                       &ServerConfig::read_timeout_seconds, 1, 3600));
+    t.push_back(number("--drain", "OLIVIA_DRAIN",
+                       "seconds to answer /readyz 503 after SIGTERM before stopping",
+                       &ServerConfig::drain_seconds, 0, 600));
+    t.push_back(number("--llu-batch", "OLIVIA_LLU_BATCH",
+                       "|B|: accepted captions that trigger an llu_update job",
+                       &ServerConfig::llu_batch, 1, 100000));
+    t.push_back(number("--llu-sample", "OLIVIA_LLU_SAMPLE",
+                       "share of plan frames kept in the LLU buffer (0..1)",
+                       &ServerConfig::llu_sample, 0.0, 1.0));
+    t.push_back(number("--llu-dedup", "OLIVIA_LLU_DEDUP",
+                       "embedding cosine above which a frame is a near-duplicate",
+                       &ServerConfig::llu_dedup_cosine, -1.0, 1.0));
+    t.push_back(number("--bank-size", "OLIVIA_BANK_SIZE", "seed captions in the text bank D_T",
+                       &ServerConfig::bank_size, 0, 10'000'000));
+    t.push_back(text("--teacher-url", "OLIVIA_TEACHER_URL", "URL",
+                     "OpenAI-compatible chat-completions endpoint of the teacher VLM",
+                     &ServerConfig::teacher_url));
+    t.push_back(text("--teacher-model", "OLIVIA_TEACHER_MODEL", "NAME", "teacher model name",
+                     &ServerConfig::teacher_model));
+    t.push_back(text("--teacher-key-env", "OLIVIA_TEACHER_KEY_ENV", "VAR",
+                     "environment variable holding the teacher's API key",
+                     &ServerConfig::teacher_key_env));
+    const ServerConfig defaults;
+    for (auto& o : t) o.info.default_value = o.get(defaults);
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
+const char* log_level_name(LogLevel l) {
+  switch (l) {
+    case LogLevel::kDebug: return "debug";
+    case LogLevel::kInfo: return "info";
+    case LogLevel::kWarn: return "warn";
+    case LogLevel::kError: return "error";
+  }
+  return "info";
+}
+
+bool ServerConfig::loopback() const {
+  return host == "127.0.0.1" || host == "localhost" || host == "::1" ||
+         host.rfind("127.", 0) == 0;
+}
+
+const std::vector<OptionInfo>& option_table() {
+  static const std::vector<OptionInfo> infos = [] {
+    std::vector<OptionInfo> v;
+    for (const auto& o : options()) v.push_back(o.info);
+    return v;
+  }();
+  return infos;
+}
+
+std::map<std::string, std::string> process_environment() {
+  std::map<std::string, std::string> env;
+  for (char** e = environ; e && *e; ++e) {
+    std::string kv(*e);
+    auto eq = kv.find('=');
+    if (eq != std::string::npos && kv.rfind("OLIVIA_", 0) == 0) env[kv.substr(0, eq)] = kv.substr(eq + 1);
+  }
+  return env;
+}
+
+ParseResult parse_config(const std::vector<std::string>& args,
+                         const std::map<std::string, std::string>& env) {
+  ParseResult r;
+  for (const auto& o : options()) {
+    auto it = env.find(o.info.env);
+    if (it == env.end()) continue;
+    if (auto err = o.set(r.config, it->second); !err.empty()) {
+      r.errors.push_back(o.info.env + ": " + err);
+    }
+  }
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    std::string arg = args[i];
+    if (arg == "--help" || arg == "-h") {
+      r.help = true;
+      continue;
+    }
+    std::string value;
+    bool has_value = false;
+    if (auto eq = arg.find('='); arg.rfind("--", 0) == 0 && eq != std::string::npos) {
+      value = arg.substr(eq + 1);
+      arg = arg.substr(0, eq);
+      has_value = true;
+    }
+    const Option* opt = nullptr;
+    for (const auto& o : options()) {
+      if (o.info.flag == arg) opt = &o;
+    }
+    if (!opt) {
+      r.errors.push_back(arg + ": unknown option (see --help)");
+      continue;
+    }
+    if (!has_value) {
+      if (i + 1 >= args.size()) {
+        r.errors.push_back(arg + ": needs a value (" + opt->info.metavar + ")");
+        continue;
+      }
+      value = args[++i];
+    }
+    if (auto err = opt->set(r.config, value); !err.empty()) r.errors.push_back(arg + ": " + err);
+  }
+  if (!r.help) {
+    for (auto& e : validate(r.config)) r.errors.push_back(std::move(e));
+  }
+  return r;
+}
+
+std::vector<std::string> validate(const ServerConfig& c) {
+  std::vector<std::string> errors;
+  if (c.host.empty()) errors.push_back("--listen: empty host");
+  if (c.data_dir.empty()) errors.push_back("--data: must not be empty");
+  std::error_code ec;
+  if (!c.data_dir.empty() && std::filesystem::exists(c.data_dir, ec) &&
+      !std::filesystem::is_directory(c.data_dir, ec)) {
+    errors.push_back("--data: " + c.data_dir + " exists and is not a directory");
+  }
+  if (!c.model_dir.empty() && !std::filesystem::is_directory(c.model_dir, ec)) {
+    errors.push_back("--model: " + c.model_dir + " is not a directory");
+  }
+  if (!c.tokens_file.empty() && !std::filesystem::is_regular_file(c.tokens_file, ec)) {
+    errors.push_back("--tokens: " + c.tokens_file + " is not a readable file");
+  }
+  if (!c.teacher_url.empty() && c.teacher_url.rfind("http://", 0) != 0 &&
+      c.teacher_url.rfind("https://", 0) != 0) {
+    errors.push_back("--teacher-url: '" + c.teacher_url + "' must start with http:// or https://");
+  }
+  return errors;
+}
+
+std::string help_text() {
+  std::ostringstream os;
+  os << "usage: oliviad [options]\n"
+        "       oliviad token create --role robot|operator|admin --name NAME [--data DIR]\n"
+        "       oliviad token list [--data DIR]\n"
+        "       oliviad token revoke --name NAME [--data DIR]\n\n"
+        "The OLiVia-Nav planning daemon: REST API v1 (see GET /v1/openapi.json).\n"
+        "Every option can also be set by its environment variable; flags win.\n\n"
+        "options:\n";
+  for (const auto& o : option_table()) {
+    std::string lhs = o.flag + " " + o.metavar;
+    os << "  " << lhs;
+    for (std::size_t i = lhs.size(); i < 26; ++i) os << ' ';
+    os << o.help << "\n";
+    os << "                            [env " << o.env << "; default "
+       << (o.default_value.empty() ? "none" : o.default_value) << "]\n";
+  }
+  os << "  --help                    this text\n";
+  return os.str();
+}
+
+}  // namespace olivia::server

@@ -1,0 +1,230 @@
+#include "olivia/server/http_server.hpp"
+
+#include <httplib.h>
+#include <signal.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <thread>
+
+#include "olivia/server/log.hpp"
+
+namespace olivia::server {
+
+struct HttpServer::Impl {
+  App& app;
+  const ServerConfig& config;
+  httplib::Server svr;
+  Impl(App& a, const ServerConfig& c) : app(a), config(c) {}
+
+  static void to_httplib(const Response& r, httplib::Response& out) {
+    out.status = r.status;
+    for (const auto& [k, v] : r.headers) out.set_header(k.c_str(), v);
+    if (r.stream) {
+      auto stream = r.stream;
+      out.set_chunked_content_provider(r.content_type, [stream](size_t, httplib::DataSink& sink) {
+        std::string chunk;
+        bool more = stream(chunk);
+        if (!chunk.empty() && !sink.write(chunk.data(), chunk.size())) return false;
+        if (!more) sink.done();
+        return true;
+      });
+    } else {
+      out.set_content(r.body, r.content_type.c_str());
+    }
+  }
+
+  Request from_httplib(const httplib::Request& in) {
+    Request r;
+    r.method = in.method;
+    r.path = in.path;
+    r.remote_addr = in.remote_addr;
+    for (const auto& [k, v] : in.params) r.query.emplace(k, v);
+    for (const auto& [k, v] : in.headers) {
+      std::string lower = k;
+      std::transform(lower.begin(), lower.end(), lower.begin(),
+                     [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+      r.headers.emplace(lower, v);
+    }
+    return r;
+  }
+
+  // Reads the body through the content reader, stopping at the size limit whatever
+  // the transfer encoding. Returns false (and fills res) when the body is too large.
+  bool read_body(const httplib::Request& in, const httplib::ContentReader& reader, Request& r,
+                 Response& res) {
+    const auto limit = static_cast<std::size_t>(config.max_body_bytes);
+    std::size_t total = 0;
+    bool too_large = false;
+    auto count = [&](std::size_t n) {
+      total += n;
+      if (total > limit) too_large = true;
+      return !too_large;
+    };
+    bool ok;
+    if (in.is_multipart_form_data()) {
+      ok = reader(
+          [&](const httplib::MultipartFormData& f) {
+            r.parts.push_back({f.name, f.filename, f.content_type, ""});
+            return true;
+          },
+          [&](const char* data, size_t n) {
+            if (!count(n)) return false;
+            r.parts.back().content.append(data, n);
+            return true;
+          });
+    } else {
+      ok = reader([&](const char* data, size_t n) {
+        if (!count(n)) return false;
+        r.body.append(data, n);
+        return true;
+      });
+    }
+    if (too_large) {
+      res = error_response(413, "payload_too_large",
+                           "request body exceeds " + std::to_string(limit) + " bytes (--max-body-bytes)");
+      return false;
+    }
+    if (!ok) {
+      res = error_response(400, "invalid_request", "could not read the request body");
+      return false;
+    }
+    return true;
+  }
+
+  void dispatch(const httplib::Request& in, httplib::Response& out, const httplib::ContentReader* reader) {
+    Request r = from_httplib(in);
+    Response res;
+    // A request without Content-Length and not chunked has no body (RFC 9112 6.3).
+    const bool has_body = in.has_header("Content-Length") || in.has_header("Transfer-Encoding");
+    if (reader && in.has_header("Content-Length")) {
+      // Refuse a declared length past the limit before reading a byte of it.
+      const auto declared = in.get_header_value("Content-Length");
+      char* end = nullptr;
+      const unsigned long long n = std::strtoull(declared.c_str(), &end, 10);
+      if (end == declared.c_str() || *end != '\0' ||
+          n > static_cast<unsigned long long>(config.max_body_bytes)) {
+        res = end == declared.c_str() || *end != '\0'
+                  ? error_response(400, "invalid_request", "bad Content-Length")
+                  : error_response(413, "payload_too_large",
+                                   "request body exceeds " + std::to_string(config.max_body_bytes) +
+                                       " bytes (--max-body-bytes)");
+        res.headers.emplace_back("Connection", "close");
+        to_httplib(res, out);
+        return;
+      }
+    }
+    if (reader && has_body && !read_body(in, *reader, r, res)) {
+      res.headers.emplace_back("Connection", "close");
+      to_httplib(res, out);
+      return;
+    }
+    res = app.handle(r);
+    to_httplib(res, out);
+  }
+
+  void install() {
+    auto plain = [this](const httplib::Request& in, httplib::Response& out) { dispatch(in, out, nullptr); };
+    auto with_body = [this](const httplib::Request& in, httplib::Response& out,
+                            const httplib::ContentReader& reader) { dispatch(in, out, &reader); };
+    svr.Get(".*", plain);
+    svr.Options(".*", plain);
+    svr.Post(".*", with_body);
+    svr.Put(".*", with_body);
+    svr.Patch(".*", with_body);
+    svr.Delete(".*", with_body);
+    // httplib's own errors (bad request line, oversize headers, Content-Length past the
+    // limit, unknown method) arrive here with an empty body: give them the error JSON.
+    // Bodies our handlers wrote are never overwritten.
+    svr.set_error_handler(httplib::Server::HandlerWithResponse(
+        [](const httplib::Request& in, httplib::Response& out) {
+      if (!out.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+      std::string msg = out.status == 413 ? "request body too large"
+                        : out.status == 414 ? "request URI too long"
+                        : out.status == 404 ? "no route for " + in.method + " " + in.path
+                                            : "bad request";
+      auto r = error_response(out.status, "", msg);
+      to_httplib(r, out);
+      return httplib::Server::HandlerResponse::Handled;
+    }));
+    // Without this, httplib copies e.what() into an EXCEPTION_WHAT header.
+    svr.set_exception_handler([](const httplib::Request&, httplib::Response& out, std::exception_ptr ep) {
+      std::string detail;
+      auto r = error_response_for_exception(ep, &detail);
+      log_error("unhandled exception in HTTP layer", {{"detail", detail}});
+      out.headers.clear();
+      to_httplib(r, out);
+    });
+    svr.set_payload_max_length(static_cast<std::size_t>(config.max_body_bytes));
+    svr.set_keep_alive_timeout(config.keep_alive_seconds);
+    svr.set_keep_alive_max_count(1000);
+    svr.set_read_timeout(config.read_timeout_seconds, 0);
+    svr.set_write_timeout(config.read_timeout_seconds, 0);
+    svr.set_tcp_nodelay(true);
+    const int threads = config.threads;
+    svr.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
+  }
+};
+
+HttpServer::HttpServer(App& app, const ServerConfig& config) : impl_(std::make_unique<Impl>(app, config)) {
+  impl_->install();
+}
+
+HttpServer::~HttpServer() = default;
+
+int HttpServer::bind() {
+  const auto& c = impl_->config;
+  if (c.port == 0) {
+    int port = impl_->svr.bind_to_any_port(c.host);
+    if (port <= 0) throw Error(ErrorKind::kIo, "cannot bind " + c.host + " on any port");
+    return port;
+  }
+  if (!impl_->svr.bind_to_port(c.host, c.port)) {
+    throw Error(ErrorKind::kIo, "cannot bind " + c.listen() + " (in use, or not an address of this host)");
+  }
+  return c.port;
+}
+
+void HttpServer::run() { impl_->svr.listen_after_bind(); }
+void HttpServer::stop() { impl_->svr.stop(); }
+bool HttpServer::running() const { return impl_->svr.is_running(); }
+
+int run_daemon(const ServerConfig& config) {
+  // Block the termination signals in every thread; one thread waits for them.
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);
+
+  App app(config);
+  HttpServer http(app, config);
+  const int port = http.bind();
+  log_info("listening", {{"address", config.host}, {"port", port}, {"data", config.data_dir},
+                         {"auth", app.auth().enabled() ? "tokens" : "none (loopback development)"}});
+  app.start_model_load();  // the server is up before the model loads
+
+  std::thread signals([&] {
+    int sig = 0;
+    sigwait(&set, &sig);
+    if (sig == 0) return;
+    log_info("shutting down", {{"signal", sig == SIGTERM ? "SIGTERM" : "SIGINT"}, {"drain_seconds", config.drain_seconds}});
+    app.begin_drain();
+    std::this_thread::sleep_for(std::chrono::seconds(config.drain_seconds));
+    http.stop();
+  });
+  http.run();  // returns after stop(), once the workers have finished in-flight requests
+  // If run() ended for another reason, wake the signal thread so it can be joined.
+  if (!app.draining()) {
+    app.begin_drain();
+    pthread_kill(signals.native_handle(), SIGTERM);
+  }
+  signals.join();
+  app.wait_model_load();
+  log_info("stopped");
+  return 0;
+}
+
+}  // namespace olivia::server

@@ -1,1 +1,0 @@
-// replaced by the foundation work in progress

@@ -1,0 +1,79 @@
+#include "olivia/server/token_command.hpp"
+
+#include <cstdio>
+#include <filesystem>
+
+#include "olivia/server/auth.hpp"
+#include "olivia/store/database.hpp"
+
+namespace olivia::server {
+
+int run_token_command(const std::vector<std::string>& args) {
+  const char* usage =
+      "usage: oliviad token create --role robot|operator|admin --name NAME [--data DIR]\n"
+      "       oliviad token list [--data DIR]\n"
+      "       oliviad token revoke --name NAME [--data DIR]\n"
+      "create prints the token once; only its sha256 is stored.\n";
+  if (args.empty() || args[0] == "--help" || args[0] == "-h") {
+    std::fputs(usage, args.empty() ? stderr : stdout);
+    return args.empty() ? 2 : 0;
+  }
+  std::string verb = args[0], role, name, data = "./var";
+  for (std::size_t i = 1; i < args.size(); ++i) {
+    auto value = [&]() -> std::string {
+      if (i + 1 >= args.size()) return "";
+      return args[++i];
+    };
+    if (args[i] == "--role") role = value();
+    else if (args[i] == "--name") name = value();
+    else if (args[i] == "--data") data = value();
+    else {
+      std::fprintf(stderr, "oliviad token: unknown option %s\n%s", args[i].c_str(), usage);
+      return 2;
+    }
+  }
+  try {
+    std::filesystem::create_directories(data);
+    store::Database db(std::filesystem::path(data) / "olivia.db");
+    if (verb == "create") {
+      auto r = role_from_name(role);
+      if (!r || name.empty()) {
+        std::fprintf(stderr, "oliviad token create: needs --role robot|operator|admin and --name\n");
+        return 2;
+      }
+      std::printf("%s\n", TokenAuth::create(db, *r, name).c_str());
+      std::fprintf(stderr, "token '%s' (%s) created; it is shown only once. A running daemon picks it up at its next start.\n",
+                   name.c_str(), role.c_str());
+      return 0;
+    }
+    if (verb == "list") {
+      db.read([](store::Connection& c) {
+        auto st = c.prepare("SELECT name, role, created_at, coalesce(revoked_at, '') FROM tokens ORDER BY id");
+        std::printf("%-24s %-9s %-26s %s\n", "NAME", "ROLE", "CREATED", "REVOKED");
+        while (st.step()) {
+          std::printf("%-24s %-9s %-26s %s\n", st.col_text(0).c_str(), st.col_text(1).c_str(),
+                      st.col_text(2).c_str(), st.col_text(3).c_str());
+        }
+      });
+      return 0;
+    }
+    if (verb == "revoke") {
+      if (name.empty()) {
+        std::fprintf(stderr, "oliviad token revoke: needs --name\n");
+        return 2;
+      }
+      if (!TokenAuth::revoke(db, name)) {
+        std::fprintf(stderr, "oliviad token revoke: no active token named '%s'\n", name.c_str());
+        return 1;
+      }
+      return 0;
+    }
+    std::fprintf(stderr, "oliviad token: unknown verb '%s'\n%s", verb.c_str(), usage);
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "oliviad token: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace olivia::server

@@ -1,0 +1,59 @@
+// A real oliviad HTTP server on an ephemeral port, run in a thread (the cpp-httplib
+// test pattern): constructed ready to serve, stopped and joined in the destructor.
+#pragma once
+
+#include <httplib.h>
+
+#include <memory>
+#include <thread>
+
+#include "olivia/server/app.hpp"
+#include "olivia/server/http_server.hpp"
+#include "test_support.hpp"
+
+namespace olivia::test {
+
+class ServerFixture {
+ public:
+  explicit ServerFixture(server::ServerConfig cfg = {}, bool load_model = true) {
+    cfg.port = 0;
+    cfg.host = cfg.host.empty() ? "127.0.0.1" : cfg.host;
+    if (cfg.data_dir == "./var") cfg.data_dir = (dir_ / "data").string();
+    config_ = cfg;
+    app_ = std::make_unique<server::App>(config_);
+    http_ = std::make_unique<server::HttpServer>(*app_, config_);
+    port_ = http_->bind();
+    thread_ = std::thread([this] { http_->run(); });
+    while (!http_->running()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    if (load_model) {
+      app_->start_model_load();
+      app_->wait_model_load();
+    }
+  }
+  ~ServerFixture() { stop(); }
+
+  void stop() {
+    if (thread_.joinable()) {
+      http_->stop();
+      thread_.join();
+    }
+  }
+  int port() const { return port_; }
+  server::App& app() { return *app_; }
+  httplib::Client client() const {
+    httplib::Client c("127.0.0.1", port_);
+    c.set_read_timeout(10, 0);
+    return c;
+  }
+  const TempDir& dir() const { return dir_; }
+
+ private:
+  TempDir dir_{"olivia-server"};
+  server::ServerConfig config_;
+  std::unique_ptr<server::App> app_;
+  std::unique_ptr<server::HttpServer> http_;
+  std::thread thread_;
+  int port_ = 0;
+};
+
+}  // namespace olivia::test
