@@ -110,7 +110,7 @@ Rgb surface_colour(const Prim& p, const RayHit& hit, double z, const Vec2& ray) 
 
 // A painted floor marking's colour at a floor point, if the point is on it.
 bool marking_colour(const Marking& m, const Vec2& q, Rgb& out) {
-  const double size = 0.6;
+  const double size = m.size > 0.05 ? m.size : 0.6;
   const Vec2 d = q - m.position;
   if (d.squaredNorm() > 9 * size * size + 4) return false;
   const double c = std::cos(m.yaw), s = std::sin(m.yaw);
@@ -122,7 +122,7 @@ bool marking_colour(const Marking& m, const Vec2& q, Rgb& out) {
     return false;
   };
   if (m.kind == "wet_floor") {
-    const double r2 = (u * u) / (1.4 * size * 1.4 * size) + (v * v) / (size * size);
+    const double r2 = (u * u + v * v) / (size * size);  // the wet area, size in radius
     if (r2 < 1.0) {
       out = mix(out, Rgb{150, 170, 190}, 0.35 * (1 - r2));
       return true;
