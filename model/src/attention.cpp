@@ -75,9 +75,10 @@ Mat MultiHeadAttention::effective_out_proj() const {
   return w;
 }
 
-// q (B*T, C), k/v (B*S, C) -> context (B*T, C).
-Mat MultiHeadAttention::attend(const Mat& q, const Mat& k, const Mat& v, int batch, int t, int s,
-                               const AttentionMask& mask, Cache* cache) const {
+// q (B*T, C), k/v (B*S, C) -> context (B*T, C). The (batch, head) pairs are
+// independent; with several threads they run in parallel (OpenMP).
+Mat MultiHeadAttention::attend(const ConstView& q, const ConstView& k, const ConstView& v, int batch,
+                               int t, int s, const AttentionMask& mask, Cache* cache) const {
   const int c = embed_dim(), d = c / num_heads;
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
   const float ninf = -std::numeric_limits<float>::infinity();
@@ -87,21 +88,25 @@ Mat MultiHeadAttention::attend(const Mat& q, const Mat& k, const Mat& v, int bat
     throw ModelError(ErrorKind::kInvalidArgument, "attention: causal mask needs T == S");
   Mat context(static_cast<Eigen::Index>(batch) * t, c);
   if (cache) cache->probs.assign(static_cast<size_t>(batch) * num_heads, Mat());
-  Mat scores(t, s);
-  for (int b = 0; b < batch; ++b)
-    for (int h = 0; h < num_heads; ++h) {
-      scores.noalias() = q.block(b * t, h * d, t, d) * k.block(b * s, h * d, s, d).transpose();
-      scores *= scale;
-      if (mask.causal)
-        for (int i = 0; i < t; ++i)
-          for (int j = i + 1; j < s; ++j) scores(i, j) = ninf;
-      if (mask.key_padding)
-        for (int j = 0; j < s; ++j)
-          if ((*mask.key_padding)[static_cast<size_t>(b) * s + j]) scores.col(j).setConstant(ninf);
-      softmax_rows_inplace(scores);
-      context.block(b * t, h * d, t, d).noalias() = scores * v.block(b * s, h * d, s, d);
-      if (cache) cache->probs[static_cast<size_t>(b) * num_heads + h] = scores;
-    }
+  const int pairs = batch * num_heads;
+  const bool parallel = pairs > 1 && Eigen::nbThreads() > 1 &&
+                        static_cast<double>(pairs) * t * s * d > 2.0e5;
+#pragma omp parallel for schedule(static) if (parallel)
+  for (int i = 0; i < pairs; ++i) {
+    const int b = i / num_heads, h = i % num_heads;
+    Mat scores(t, s);
+    scores.noalias() = q.block(b * t, h * d, t, d) * k.block(b * s, h * d, s, d).transpose();
+    scores *= scale;
+    if (mask.causal)
+      for (int r = 0; r < t; ++r)
+        for (int j = r + 1; j < s; ++j) scores(r, j) = ninf;
+    if (mask.key_padding)
+      for (int j = 0; j < s; ++j)
+        if ((*mask.key_padding)[static_cast<size_t>(b) * s + j]) scores.col(j).setConstant(ninf);
+    softmax_rows_inplace(scores);
+    context.block(b * t, h * d, t, d).noalias() = scores * v.block(b * s, h * d, s, d);
+    if (cache) cache->probs[static_cast<size_t>(i)] = std::move(scores);
+  }
   return context;
 }
 
@@ -121,15 +126,14 @@ Mat MultiHeadAttention::forward(const Mat& x, int batch, const AttentionMask& ma
     w_out = &w_out_tmp;
   }
   const Mat qkv = linear_forward(x, *w_in, &in_proj_bias.value);  // (B*T, 3C)
-  Mat q = qkv.leftCols(c), k = qkv.middleCols(c, c), v = qkv.rightCols(c);
-  Mat ctx = attend(q, k, v, batch, t, t, mask, cache);
+  Mat ctx = attend(qkv.leftCols(c), qkv.middleCols(c, c), qkv.rightCols(c), batch, t, t, mask, cache);
   Mat y = linear_forward(ctx, *w_out, &out_proj.bias.value);
   if (cache) {
     cache->query_in = x;
     cache->memory_in.resize(0, 0);
-    cache->q = std::move(q);
-    cache->k = std::move(k);
-    cache->v = std::move(v);
+    cache->q = qkv.leftCols(c);
+    cache->k = qkv.middleCols(c, c);
+    cache->v = qkv.rightCols(c);
     cache->context = std::move(ctx);
     cache->batch = batch;
     cache->t = t;
@@ -146,20 +150,26 @@ Mat MultiHeadAttention::forward_cross(const Mat& query, const Mat& memory, int b
       memory.rows() % batch != 0)
     throw ModelError(ErrorKind::kInvalidArgument, "cross-attention: inputs are not (B*T, C), (B*S, C)");
   const int t = static_cast<int>(query.rows() / batch), s = static_cast<int>(memory.rows() / batch);
-  Mat w_in = effective_in_proj();
-  const Mat w_out = effective_out_proj();
+  Mat w_in_tmp, w_out_tmp;
+  const Mat* w_in = &in_proj_weight.value;
+  const Mat* w_out = &out_proj.weight.value;
+  if (lora_) {
+    w_in_tmp = effective_in_proj();
+    w_out_tmp = effective_out_proj();
+    w_in = &w_in_tmp;
+    w_out = &w_out_tmp;
+  }
   const Mat bq = in_proj_bias.value.leftCols(c), bkv = in_proj_bias.value.rightCols(2 * c);
-  Mat q = linear_forward(query, w_in.topRows(c), &bq);
-  const Mat kv = linear_forward(memory, w_in.bottomRows(2 * c), &bkv);
-  Mat k = kv.leftCols(c), v = kv.rightCols(c);
-  Mat ctx = attend(q, k, v, batch, t, s, mask, cache);
-  Mat y = linear_forward(ctx, w_out, &out_proj.bias.value);
+  Mat q = linear_forward(query, w_in->topRows(c), &bq);
+  const Mat kv = linear_forward(memory, w_in->bottomRows(2 * c), &bkv);
+  Mat ctx = attend(q, kv.leftCols(c), kv.rightCols(c), batch, t, s, mask, cache);
+  Mat y = linear_forward(ctx, *w_out, &out_proj.bias.value);
   if (cache) {
     cache->query_in = query;
     cache->memory_in = memory;
     cache->q = std::move(q);
-    cache->k = std::move(k);
-    cache->v = std::move(v);
+    cache->k = kv.leftCols(c);
+    cache->v = kv.rightCols(c);
     cache->context = std::move(ctx);
     cache->batch = batch;
     cache->t = t;

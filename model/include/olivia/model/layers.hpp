@@ -121,7 +121,8 @@ class MultiHeadAttention {
   std::optional<Lora> lora_;
   Mat effective_in_proj() const;
   Mat effective_out_proj() const;
-  Mat attend(const Mat& q, const Mat& k, const Mat& v, int batch, int t, int s,
+  using ConstView = Eigen::Ref<const Mat, 0, Eigen::OuterStride<>>;
+  Mat attend(const ConstView& q, const ConstView& k, const ConstView& v, int batch, int t, int s,
              const AttentionMask& mask, Cache* cache) const;
   void accumulate_proj_grads(const Mat& dW_in, const Mat& dW_out);
 };
