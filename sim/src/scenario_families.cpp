@@ -63,11 +63,14 @@ World build_blind_corner(Builder& b) {
   b.maybe_keep_right(0.35, r.uniform(1.0, 3.0), hw);
   // Someone comes round the corner towards the robot, timed to meet near it.
   const int n = r.bernoulli(0.35) ? 2 : 1;
+  double prev_start = -1e9;
   for (int i = 0; i < n; ++i) {
     const Kind k = b.random_kind(0.3);
     const double speed = b.speed_for(k);
     const double t_meet = r.uniform(0.6, 1.3) * c / 0.8;
-    const double start = std::clamp(speed * t_meet - hw, 1.5 + hw, g + 3.5) + 1.5 * i;
+    double start = std::clamp(speed * t_meet - hw, 1.5 + hw, g + 3.5);
+    if (start < prev_start + 1.5) start = prev_start + r.uniform(1.5, 3.0);
+    prev_start = start;
     // Walking towards -y (in the left-turn frame) their right is -x; then along -x, +y.
     const double xr = r.bernoulli(0.65) ? -r.uniform(0.1, 0.5) * hw : r.uniform(-0.5, 0.5) * hw;
     const double yr = r.bernoulli(0.65) ? r.uniform(0.1, 0.5) * hw : r.uniform(-0.5, 0.5) * hw;
@@ -98,10 +101,10 @@ World build_static_groups(Builder& b) {
       const double dir = r.bernoulli(0.5) ? 1.0 : -1.0;
       const double x = r.uniform(1.5, 8.5);
       const double y0 = -dir * r.uniform(1.5, hw - 0.5);
-      b.walker({x, y0}, {{x + r.uniform(-1, 1), dir * (hw - 0.5)}, {x + 6, dir * (hw - 0.5)}}, v, k);
+      b.walker({x, y0}, {{x + r.uniform(-1, 1), dir * (hw - 0.5)}, {x + (r.bernoulli(0.5) ? 20 : -20), dir * (hw - 0.5)}}, v, k);
     } else {  // same direction, ahead
       const double y = lane_y(b, 2.0, false);
-      b.walker({r.uniform(1.5, 4), y}, {{goal + 6, y}}, std::min(v, 0.9), k);
+      b.walker({r.uniform(1.5, 4), y}, {{goal + 20, y}}, std::min(v, 0.9), k);
     }
   }
   return b.finish({{0, 0}, {goal, 0}});
@@ -118,12 +121,12 @@ World build_dynamic_groups(Builder& b) {
   b.moving_group({r.uniform(8, 12), ya}, {{-8, ya}}, r.uniform_int(2, 3), r.uniform(0.8, 1.2));
   if (r.bernoulli(0.5)) {
     const double yb = lane_y(b, 1.5, false);
-    b.moving_group({r.uniform(1.8, 3.0), yb}, {{goal + 8, yb}}, r.uniform_int(2, 3),
+    b.moving_group({r.uniform(1.8, 3.0), yb}, {{goal + 20, yb}}, r.uniform_int(2, 3),
                    r.uniform(0.55, 0.85));
   } else {
     const double dir = r.bernoulli(0.5) ? 1.0 : -1.0;
     const double x = r.uniform(4, 7);
-    b.moving_group({x, -dir * (hw - 0.6)}, {{x, dir * (hw - 0.6)}, {x + 6, dir * (hw - 0.6)}},
+    b.moving_group({x, -dir * (hw - 0.6)}, {{x, dir * (hw - 0.6)}, {x + 20, dir * (hw - 0.6)}},
                    2, r.uniform(0.8, 1.1));
   }
   for (int i = 0; i < 2; ++i) {
@@ -138,11 +141,12 @@ World build_doorway(Builder& b) {
   auto& r = b.rng();
   const double hw = r.uniform(1.6, 2.5);
   const double d = r.uniform(3.5, 5.0);
-  const double wd = r.uniform(0.95, 1.3);
   b.corridor(-3, d + 7, hw);
   const double roll = r.uniform();
   const DoorState state = roll < 0.6 ? DoorState::kOpen
                           : roll < 0.85 ? DoorState::kHalfOpen : DoorState::kClosed;
+  // A half-open door blocks 40% of its gap (the hinge side, door.a), so it is wider.
+  const double wd = state == DoorState::kHalfOpen ? r.uniform(1.5, 1.8) : r.uniform(1.1, 1.5);
   std::vector<double> gaps;  // door centres, the first is the one drawn with `state`
   double y_open;
   if (state == DoorState::kClosed) {
@@ -168,6 +172,7 @@ World build_doorway(Builder& b) {
                  : (state == DoorState::kClosed ? DoorState::kOpen : state);
     b.scene().doors.push_back(door);
   }
+  if (state == DoorState::kHalfOpen) y_open += 0.2 * wd;  // the free part's centre
   // Someone comes through the door towards the robot (usually).
   if (r.bernoulli(0.8)) {
     const Kind k = b.random_kind(0.3);
@@ -179,7 +184,7 @@ World build_doorway(Builder& b) {
   }
   if (r.bernoulli(0.3)) {  // someone on the far side walking across
     const double x = d + r.uniform(1.5, 3.0);
-    b.walker({x, -hw + 0.5}, {{x, hw - 0.5}}, b.speed_for(Kind::kAdult));
+    b.walker({x, -hw + 0.5}, {{x, hw - 0.5}, {d + 20, hw - 0.5}}, b.speed_for(Kind::kAdult));
   }
   const double g = r.uniform(3.0, 4.0);
   return b.finish({{0, 0}, {d - 1.2, y_open}, {d + 1.2, y_open}, {d + g, y_open}});
@@ -202,7 +207,7 @@ World build_crossing_flow(Builder& b) {
     const double dist = std::clamp(v * t_robot, 1.0, far);
     const double wait = std::max(0.0, t_robot - dist / v);
     const Vec2 start(x, -dir * dist);
-    const int id = b.walker(start, {start, {x, dir * far}, {x + dir * 5, dir * far}}, v, k);
+    const int id = b.walker(start, {start, {x, dir * far}, {x + (r.bernoulli(0.5) ? 20 : -20), dir * far}}, v, k);
     b.set_wait(id, 0, wait);
     b.scene().people[id].heading = dir * kPi / 2;  // facing across, about to go
     b.scene().people[id].vel = Vec2::Zero();
@@ -255,8 +260,10 @@ World build_wet_floor_hallway(Builder& b) {
   const double hw = r.uniform(1.1, 1.6);
   const double goal = r.uniform(8, 10);
   b.corridor(-3, goal + 8, hw);
-  const double size = r.uniform(0.45, 0.75);
-  const double yw = r.uniform(-1.0, 1.0) * std::max(0.0, hw - size - 0.2);
+  // Anywhere across, but always leaving a lane of at least 1.1 m on one side.
+  const double size = r.uniform(0.4, 0.7);
+  const double lo = std::max(0.0, 1.1 + size - hw), hi = std::max(lo, hw - size);
+  const double yw = (r.bernoulli(0.5) ? 1.0 : -1.0) * r.uniform(lo, hi);
   b.marking("wet_floor", {r.uniform(3.0, 5.5), yw}, r.uniform(-kPi, kPi), true, size);
   b.maybe_keep_right(0.3, r.uniform(1.0, 2.5), hw);
   const int n = r.uniform_int(0, 2);
@@ -281,10 +288,10 @@ World build_queue(Builder& b) {
   const int n = r.uniform_int(3, 6);
   const double spacing = r.uniform(0.9, 1.5);
   b.queue({q - 0.6, yq}, {1, 0}, n, spacing, {goal + 8, yq * 0.5});
-  if (r.bernoulli(0.5)) {
+  if (r.bernoulli(0.5)) {  // someone coming the other way in the free lane
     const Kind k = b.random_kind(0.2);
-    const double y = lane_y(b, hw, true);
-    b.walker({r.uniform(8, 12), y}, {{-8, y}}, b.speed_for(k), k);
+    const double y = -side * r.uniform(0.1, 0.8) * (hw - 0.45);
+    b.walker({q + r.uniform(1.5, 4.0), y}, {{-8, y}}, b.speed_for(k), k);
   }
   return b.finish({{0, 0}, {goal, 0}});
 }
@@ -301,7 +308,7 @@ World build_yield_to_vulnerable(Builder& b) {
   const double x = r.uniform(3.0, 5.0);
   const double far = hw - 0.4;
   const double dist = std::clamp(v * x / 0.8 * r.uniform(0.5, 1.0), 0.8, far);
-  b.walker({x, -dir * dist}, {{x, dir * far}, {x + dir * 4, dir * far}}, v, k);
+  b.walker({x, -dir * dist}, {{x, dir * far}, {x + (r.bernoulli(0.5) ? 20 : -20), dir * far}}, v, k);
   if (r.bernoulli(0.5)) {  // and someone coming along the corridor
     const Kind ko = r.bernoulli(0.6) ? static_cast<Kind>(r.uniform_int(1, 4)) : Kind::kAdult;
     const double y = lane_y(b, hw, true);

@@ -135,6 +135,27 @@ static void apply_kind(Person& p, Kind kind, Rng& rng) {
 }
 
 int Builder::walker(Vec2 start, std::vector<Vec2> waypoints, double speed, Kind kind, int group) {
+  // Do not spawn on top of someone (or inside a static group): step back along the way.
+  const Vec2 back = waypoints.empty() || (waypoints.front() - start).norm() < 1e-6
+                        ? Vec2(-1, 0)
+                        : Vec2(-(waypoints.front() - start).normalized());
+  const auto segments = obstacle_segments(scene_);
+  const auto clear = [&](const Vec2& c) {
+    for (const auto& q : scene_.people)
+      if ((q.pos - c).norm() < q.radius + 0.45 + 0.25) return false;
+    for (const auto& g : scene_.groups)
+      if (!g.moving && (g.center - c).norm() < g.radius + 0.6) return false;
+    return obstacle_distance(c, segments) > 0.4;
+  };
+  const Vec2 original = start;
+  for (int k = 0; k < 16; ++k) {
+    const Vec2 c = original + (k % 2 == 0 ? 1.0 : -1.0) * 0.5 * ((k + 1) / 2) * back;
+    if (clear(c)) {
+      start = c;
+      break;
+    }
+  }
+  if (!waypoints.empty() && (waypoints.front() - original).norm() < 1e-6) waypoints.front() = start;
   Person p;
   p.id = static_cast<int>(scene_.people.size());
   p.pos = start;
@@ -181,6 +202,9 @@ int Builder::static_group(Vec2 c, int n, double r) {
   grp.moving = false;
   grp.center = c;
   scene_.groups.push_back(grp);
+  if (n >= 2) r = std::max(r, 0.45 / std::sin(kPi / n));
+  grp.radius = r + 0.4;
+  scene_.groups.back().radius = grp.radius;
   const double phase = rng_.uniform(0, 2 * kPi);
   for (int k = 0; k < n; ++k) {
     const double a = phase + 2 * kPi * k / n + rng_.uniform(-0.2, 0.2);
@@ -238,9 +262,13 @@ bool Builder::maybe_keep_right(double p, double x, double half_width) {
 
 bool Builder::maybe_wet_floor(double p, double x0, double x1, double half_width) {
   if (!rng_.bernoulli(p)) return false;
+  // Against one wall, always leaving a lane of at least 1.1 m to walk round it.
   const double side = rng_.bernoulli(0.5) ? 1.0 : -1.0;
-  const double size = rng_.uniform(0.45, 0.7);
-  const double y = side * std::max(0.0, half_width - size - rng_.uniform(0.0, 0.3));
+  const double margin = rng_.uniform(0.0, 0.2);
+  double size = rng_.uniform(0.35, 0.65);
+  size = std::min(size, 0.5 * (2 * half_width - margin - 1.1));
+  if (size < 0.25) return false;
+  const double y = side * (half_width - size - margin);
   marking("wet_floor", {rng_.uniform(x0, x1), y}, rng_.uniform(-kPi, kPi), true, size);
   return true;
 }

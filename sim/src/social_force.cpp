@@ -50,7 +50,7 @@ std::vector<Segment> obstacle_segments(const Scene& scene) {
   for (const auto& w : scene.walls) out.push_back({w.a, w.b});
   for (const auto& d : scene.doors) {
     if (d.state == DoorState::kClosed) out.push_back({d.a, d.b});
-    if (d.state == DoorState::kHalfOpen) out.push_back({d.a, d.a + 0.5 * (d.b - d.a)});
+    if (d.state == DoorState::kHalfOpen) out.push_back({d.a, d.a + 0.4 * (d.b - d.a)});
   }
   for (const auto& o : scene.objects) {
     const auto c = box_corners(o);
@@ -80,6 +80,33 @@ Vec2 agent_repulsion(const Vec2& pos, const Vec2& e, const Vec2& other, double r
   Vec2 f = a * std::exp((r_sum - dist) / b) * w * n;
   if (dist < r_sum) f += body_k * (r_sum - dist) * n;
   return f;
+}
+
+Vec2 anticipation_force(const Vec2& pos, const Vec2& vel, const Vec2& other, const Vec2& other_vel,
+                        double r_sum, double a, double b, double horizon) {
+  const Vec2 dp = pos - other;
+  const Vec2 dv = vel - other_vel;
+  const double dv2 = dv.squaredNorm();
+  if (dv2 < 1e-6) return Vec2::Zero();
+  const double t = -dp.dot(dv) / dv2;
+  if (t <= 0 || t > horizon) return Vec2::Zero();  // moving apart, or too far ahead
+  Vec2 d = dp + dv * t;  // separation at the closest approach
+  double dist = d.norm();
+  const double speed = vel.norm();
+  if (dist < 1e-3) {
+    // Dead ahead: step to one's own right.
+    if (speed < 1e-6) return Vec2::Zero();
+    d = Vec2(vel.y(), -vel.x()) / speed * 1e-3;
+    dist = 1e-3;
+  }
+  Vec2 n = d / dist;
+  // Head-on: bias the sidestep to the walker's right.
+  if (speed > 0.1 && other_vel.norm() > 0.1 && vel.dot(other_vel) < 0) {
+    const Vec2 right(vel.y() / speed, -vel.x() / speed);
+    n = (n + 0.5 * right).normalized();
+  }
+  const double urgency = 1.0 - t / horizon;
+  return a * urgency * std::exp((r_sum - dist) / (2 * b)) * n;
 }
 
 Vec2 wall_repulsion(const Vec2& pos, double radius, const Segment& s, double a, double b,

@@ -4,17 +4,11 @@
 #include <cmath>
 #include <limits>
 
+#include "olivia/sim/route.hpp"
+
 namespace olivia::sim {
 
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-
-double wrap_angle(double a) {
-  while (a > kPi) a -= 2 * kPi;
-  while (a < -kPi) a += 2 * kPi;
-  return a;
-}
 
 constexpr double kArrive = 0.35;        // m, a waypoint counts as reached
 constexpr double kArriveFinal = 0.12;   // m, the last waypoint (people stop there)
@@ -88,10 +82,21 @@ void World::step() {
       const double a = same_group ? 0.3 * p.a_people : p.a_people;
       f += agent_repulsion(me.pos, e, o.pos, me.radius + o.radius, a, p.b_people, p.lambda,
                            p.body_k);
+      if (!same_group && !o.walking) {
+        f += anticipation_force(me.pos, me.vel, o.pos, Vec2::Zero(), me.radius + o.radius,
+                                p.a_anticipate, p.b_people, p.horizon);
+      } else if (!same_group) {
+        f += anticipation_force(me.pos, me.vel, o.pos, o.vel, me.radius + o.radius,
+                                p.a_anticipate, p.b_people, p.horizon);
+      }
     }
     // The robot, one more agent to avoid.
-    f += agent_repulsion(me.pos, e, robot_pos, me.radius + scene_.robot.radius, p.a_robot,
-                         p.b_robot, p.lambda, p.body_k);
+    const Robot& rb = scene_.robot;
+    const Vec2 robot_vel = rb.v * Vec2(std::cos(rb.pose.phi), std::sin(rb.pose.phi));
+    f += agent_repulsion(me.pos, e, robot_pos, me.radius + rb.radius, p.a_robot, p.b_robot,
+                         p.lambda, p.body_k);
+    f += anticipation_force(me.pos, me.vel, robot_pos, robot_vel, me.radius + rb.radius,
+                            1.5 * p.a_anticipate, p.b_robot, p.horizon);
     // Walls, closed doors, objects.
     for (const auto& s : obstacles_) {
       if (segment_distance(me.pos, s.a, s.b) > kWallRange) continue;
@@ -207,6 +212,21 @@ void World::update_queues() {
 
 double robot_person_gap(const Robot& robot, const Person& person) {
   return (Vec2(robot.pose.x, robot.pose.y) - person.pos).norm() - robot.radius - person.radius;
+}
+
+bool segments_intersect(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& d) {
+  const auto cross = [](const Vec2& u, const Vec2& v) { return u.x() * v.y() - u.y() * v.x(); };
+  const Vec2 r = b - a, s = d - c;
+  const double den = cross(r, s);
+  if (std::abs(den) < 1e-12) return false;  // parallel: treat as not crossing
+  const double t = cross(c - a, s) / den, u = cross(c - a, r) / den;
+  return t >= 0 && t <= 1 && u >= 0 && u <= 1;
+}
+
+bool line_of_sight(const Vec2& from, const Vec2& to, const std::vector<Segment>& obstacles) {
+  for (const auto& s : obstacles)
+    if (segments_intersect(from, to, s.a, s.b)) return false;
+  return true;
 }
 
 bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles) {

@@ -25,7 +25,7 @@ struct ExpertConfig {
   double vulnerable_gap = 1.7;      // m preferred from a child or a person with a mobility aid
   double min_gap = 0.5;             // m edge to edge below which a candidate is heavily penalised
   double group_margin = 0.5;        // m kept outside a static group's circle
-  double wall_clearance = 0.15;     // m edge to wall below which a candidate is rejected
+  double wall_clearance = 0.08;     // m edge to wall below which a candidate is rejected
   double blind_corner_speed = 0.45; // m/s near a blind corner
   double blind_corner_radius = 2.5; // m
   double keep_right_offset = 0.45;  // m right of the lane centre to keep to (further with a sign)
@@ -51,16 +51,21 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& config = {},
 
 // The deterministic action rule: from the chosen trajectory (robot frame), the
 // route's own turn over the horizon (radians, left positive), the offset change
-// (m, left positive), the cruise speed and whether someone ahead walks the same
-// way within reach:
-//   mean speed < 0.15 m/s                      -> stop_and_yield
+// (m, left positive), whether someone ahead walks the same way within reach, and
+// v_ref, the speed the route allows (v_max, less when the goal is within the horizon):
+//   mean speed < 0.15 m/s (v_ref >= 0.3)       -> stop_and_yield
 //   route turn > 0.6 rad and the path turns    -> turn_left / turn_right
 //   |offset change| >= 0.3 m                   -> veer_left / veer_right
-//   slower than 0.75 v_max with a leader ahead -> follow
-//   slower than 0.75 v_max                     -> slow_down
-//   otherwise                                  -> continue_straight
+//   slower than 0.75 v_ref with a leader ahead -> follow
+//   slower than 0.75 v_ref                     -> slow_down
+//   otherwise (arriving at the goal included)  -> continue_straight
 Action label_action(const Trajectory& trajectory, double dt, double route_turn,
-                    double offset_change, bool leader_ahead, double v_max);
+                    double offset_change, bool leader_ahead, double v_ref);
+
+// A trajectory that simply follows the route at a lateral offset (left positive)
+// and cruise speed, ignoring people (the "straight" baseline, and a reference).
+Trajectory route_trajectory(const World& world, double offset, double speed,
+                            const ExpertConfig& config = {});
 
 // Rolls people forward with the robot following `robot_traj` (robot frame of the
 // current pose, dt apart); returns the people at each of the 11 poses' times.

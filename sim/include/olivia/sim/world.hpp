@@ -97,6 +97,10 @@ class World {
 
 // Edge-to-edge distance between the robot and a person (negative when overlapping).
 double robot_person_gap(const Robot& robot, const Person& person);
+// True when segments [a, b] and [c, d] cross.
+bool segments_intersect(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& d);
+// True when no obstacle segment blocks the straight line from `from` to `to`.
+bool line_of_sight(const Vec2& from, const Vec2& to, const std::vector<Segment>& obstacles);
 // True when the robot's disc overlaps a wall, closed door or object.
 bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles);
 

@@ -1,0 +1,59 @@
+// The metrics of ARCHITECTURE.md "Metrics", computed the same way everywhere
+// (eval CLI, model validation, benchmarks).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "olivia/sim/scene.hpp"
+
+namespace olivia::sim {
+
+// Mean over the 10 future poses (indices 1..10) of the squared xy distance, m^2.
+double trajectory_mse(const Trajectory& predicted, const Trajectory& reference);
+// Symmetric Hausdorff distance between the xy sets of all 11 poses, m.
+double trajectory_hausdorff(const Trajectory& a, const Trajectory& b);
+// Hausdorff between two point sets (empty sets give 0).
+double hausdorff(const std::vector<Vec2>& a, const std::vector<Vec2>& b);
+// Length of a polyline.
+double path_length(const std::vector<Vec2>& points);
+// RMS jerk (m/s^3) of a path sampled every dt: third differences of position.
+double rms_jerk(const std::vector<Vec2>& points, double dt);
+
+// Personal space violation: seconds with the robot's edge within threshold of a
+// person's edge. Call add() once per closed-loop step.
+struct PsvAccumulator {
+  double threshold = 0.25;  // m
+  double seconds = 0;
+  // min_gap: the smallest robot-person edge-to-edge distance this step.
+  void add(double min_gap, double dt) {
+    if (min_gap < threshold) seconds += dt;
+  }
+};
+
+// One closed-loop episode's numbers.
+struct EpisodeMetrics {
+  std::string scenario;
+  unsigned long long seed = 0;
+  std::string planner;
+  bool success = false;
+  bool collision = false;
+  bool timeout = false;
+  double time_to_goal = 0;      // s (the episode's duration when not reached)
+  double path_length_ratio = 0; // travelled / straight start-to-goal distance along the route
+  double jerk = 0;              // m/s^3 RMS
+  double psv_025 = 0;           // s within 0.25 m
+  double psv_050 = 0;           // s within 0.5 m
+  double min_gap = 0;           // m, smallest robot-person edge gap seen (99 with no people)
+  double mse = 0;               // m^2, mean per-replan open-loop MSE vs the expert
+  double hausdorff = 0;         // m, mean per-replan open-loop Hausdorff vs the expert
+  int plans = 0;                // number of replans compared
+};
+
+// Mean and (population) standard deviation of one metric over episodes.
+struct MeanStd {
+  double mean = 0, stddev = 0;
+};
+MeanStd mean_std(const std::vector<double>& values);
+
+}  // namespace olivia::sim
