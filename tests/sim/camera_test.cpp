@@ -242,7 +242,8 @@ TEST(Camera, MobilityAidsAndMarkingsAreVisible) {
   EXPECT_GT(count_colour(render_camera(s, cfg), {250, 205, 20}, 60), 40);
 }
 
-TEST(Camera, DeterministicAndFast) {
+TEST(Camera, Deterministic) {
+  // Speed is measured in bench/, not asserted here.
   Scene s = corridor();
   for (int i = 0; i < 8; ++i) s.people.push_back(person_at(2 + i, (i % 3) - 1.0, {50, 80, 160}));
   CameraConfig cfg;
@@ -250,12 +251,6 @@ TEST(Camera, DeterministicAndFast) {
   dump(a, "crowd");
   const auto b = render_camera(s, cfg);
   EXPECT_EQ(a.rgb, b.rgb);
-  const auto t0 = std::chrono::steady_clock::now();
-  const int n = 20;
-  for (int i = 0; i < n; ++i) render_camera(s, cfg);
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / n;
-  std::printf("render %dx%d (supersample %d): %.2f ms/frame\n", cfg.width, cfg.height, cfg.supersample, ms);
-  EXPECT_LT(ms, 150.0);  // generous: the machine is shared; about 2.5 ms when idle
 }
 
 TEST(Camera, EncodesPngAndJpeg) {
