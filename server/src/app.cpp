@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "olivia/server/log.hpp"
+#include "olivia/server/routes_web.hpp"
 
 namespace olivia::server {
 
@@ -206,6 +207,7 @@ void App::register_service_routes() {
   router_.add({"GET", "/v1/openapi.json", Role::kNone, "openapi", [](Request&) {
                  return Response::text(openapi_spec(), "application/json");
                }});
+  register_web_routes(*this, config_.web_dir);  // the operator console (web/)
 }
 
 }  // namespace olivia::server

@@ -81,6 +81,9 @@ const std::vector<Option>& options() {
                      "API tokens file, one 'role name token' a line (roles: robot, operator, "
                      "admin); required when not bound to loopback unless tokens exist in the store",
                      &ServerConfig::tokens_file));
+    t.push_back({{"--web-dir", "OLIVIA_WEB_DIR", "DIR", "", "the operator console's files, served at / and /web/"},
+                 [](ServerConfig& c, const std::string& v) { c.web_dir = v; return std::string(); },
+                 [](const ServerConfig& c) { return c.web_dir.empty() ? std::string(OLIVIA_WEB_DIR) : c.web_dir; }});
     t.push_back(number("--threads", "OLIVIA_THREADS", "HTTP worker threads", &ServerConfig::threads, 1, 256));
     t.push_back({{"--log-level", "OLIVIA_LOG_LEVEL", "LEVEL", "", "debug, info, warn or error"},
                  [](ServerConfig& c, const std::string& v) -> std::string {

@@ -20,6 +20,7 @@ struct ServerConfig {
   std::string data_dir = "./var";    // SQLite store, blobs and model versions
   std::string model_dir;             // empty = the active version in the store, else the default
   std::string tokens_file;           // optional file of "role name token" lines
+  std::string web_dir;               // the operator console's files; empty = the source tree's web/
   LogLevel log_level = LogLevel::kInfo;
   // Limits (past them: 413 or 400, never a crash).
   std::int64_t max_body_bytes = 16 << 20;
