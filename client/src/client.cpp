@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <thread>
 
+#include "olivia/client/errors.hpp"
+
 namespace olivia::client {
 
 namespace {
@@ -15,6 +17,7 @@ ErrorKind kind_for_status(int status) {
     case 401: return ErrorKind::kUnauthorized;
     case 403: return ErrorKind::kForbidden;
     case 404: return ErrorKind::kNotFound;
+    case 405: return ErrorKind::kUnsupported;
     case 409: return ErrorKind::kConflict;
     case 413: return ErrorKind::kTooLarge;
     case 415: return ErrorKind::kUnsupported;
@@ -28,13 +31,43 @@ ErrorKind kind_for_status(int status) {
 ClientError::ClientError(int status, std::string type, const std::string& message)
     : Error(kind_for_status(status), message), status_(status), type_(std::move(type)) {}
 
+void throw_client_error(int status, const std::string& type, const std::string& message) {
+  if (status == 0) throw UnreachableError(status, type, message);
+  if (type == "bad_response") throw BadResponseError(status, type, message);
+  switch (status) {
+    case 400: throw InvalidRequestError(status, type, message);
+    case 401: throw UnauthorizedError(status, type, message);
+    case 403: throw ForbiddenError(status, type, message);
+    case 404: throw NotFoundError(status, type, message);
+    case 405: throw MethodNotAllowedError(status, type, message);
+    case 409: throw ConflictError(status, type, message);
+    case 413: throw PayloadTooLargeError(status, type, message);
+    case 415: throw UnsupportedMediaTypeError(status, type, message);
+    case 429:
+    case 503: throw OverloadedError(status, type, message);
+    default: break;
+  }
+  if (status >= 500) throw ServerError(status, type, message);
+  throw ClientError(status, type, message);
+}
+
 nlohmann::json Response::json() const {
   try {
     return nlohmann::json::parse(body);
   } catch (const nlohmann::json::exception& e) {
-    throw ClientError(status, "bad_response", std::string("server sent invalid JSON: ") + e.what());
+    throw BadResponseError(status, "bad_response", std::string("server sent invalid JSON: ") + e.what());
   }
 }
+
+namespace {
+void configure(httplib::Client& h, const ClientConfig& c, std::chrono::milliseconds read_timeout) {
+  h.set_connection_timeout(c.connect_timeout);
+  h.set_read_timeout(read_timeout);
+  h.set_write_timeout(c.read_timeout);
+  h.set_keep_alive(true);
+  if (!c.token.empty()) h.set_bearer_token_auth(c.token.c_str());
+}
+}  // namespace
 
 struct Client::Impl {
   httplib::Client http;
@@ -42,18 +75,35 @@ struct Client::Impl {
 };
 
 Client::Client(ClientConfig config) : config_(std::move(config)) {
+  if (config_.server.find("://") == std::string::npos) config_.server = "http://" + config_.server;
+  while (config_.server.size() > 8 && config_.server.back() == '/') config_.server.pop_back();
   impl_ = std::make_unique<Impl>(config_.server);
-  auto& h = impl_->http;
-  h.set_connection_timeout(config_.connect_timeout);
-  h.set_read_timeout(config_.read_timeout);
-  h.set_write_timeout(config_.read_timeout);
-  h.set_keep_alive(true);
-  if (!config_.token.empty()) h.set_bearer_token_auth(config_.token.c_str());
+  configure(impl_->http, config_, config_.read_timeout);
 }
 
 Client::~Client() = default;
 
 namespace {
+// The wait before the next try: the doubled backoff, or Retry-After (seconds) when
+// the server asks for longer; never more than max_backoff.
+std::chrono::milliseconds retry_wait(const ClientConfig& cfg, std::chrono::milliseconds delay,
+                                     const httplib::Response* res) {
+  auto wait = delay;
+  if (res && res->has_header("Retry-After")) {
+    const auto v = res->get_header_value("Retry-After");
+    try {
+      std::size_t used = 0;
+      long s = std::stol(v, &used);
+      if (used == v.size() && s >= 0) {
+        wait = std::max(wait, std::chrono::milliseconds(1000 * std::min<long>(s, 3600)));
+      }
+    } catch (const std::exception&) {
+      // an HTTP-date or garbage: keep the backoff
+    }
+  }
+  return std::min(wait, cfg.max_backoff);
+}
+
 template <class Call>
 Response with_retries(const ClientConfig& cfg, Call&& call) {
   auto delay = cfg.backoff;
@@ -61,22 +111,10 @@ Response with_retries(const ClientConfig& cfg, Call&& call) {
     httplib::Result res = call();
     const bool last = attempt >= cfg.max_retries;
     if (!res) {
-      if (last) {
-        throw ClientError(0, "unreachable",
-                          cfg.server + ": " + httplib::to_string(res.error()));
-      }
+      if (last) throw UnreachableError(0, "unreachable", cfg.server + ": " + httplib::to_string(res.error()));
+      std::this_thread::sleep_for(retry_wait(cfg, delay, nullptr));
     } else if ((res->status == 429 || res->status == 503) && !last) {
-      auto wait = delay;
-      if (res->has_header("Retry-After")) {
-        try {
-          auto s = std::stoi(res->get_header_value("Retry-After"));
-          wait = std::max(wait, std::chrono::milliseconds(1000 * std::clamp(s, 0, 30)));
-        } catch (...) {
-        }
-      }
-      std::this_thread::sleep_for(wait);
-      delay *= 2;
-      continue;
+      std::this_thread::sleep_for(retry_wait(cfg, delay, &res.value()));
     } else {
       Response r;
       r.status = res->status;
@@ -84,7 +122,6 @@ Response with_retries(const ClientConfig& cfg, Call&& call) {
       r.body = std::move(res->body);
       return r;
     }
-    std::this_thread::sleep_for(delay);
     delay *= 2;
   }
 }
@@ -102,6 +139,56 @@ Response Client::patch(const std::string& path, const std::string& body, const s
 Response Client::del(const std::string& path) {
   return with_retries(config_, [&] { return impl_->http.Delete(path.c_str()); });
 }
+Response Client::post_multipart(const std::string& path, const std::vector<MultipartPart>& parts) {
+  httplib::MultipartFormDataItems items;
+  for (const auto& p : parts) items.push_back({p.name, p.content, p.filename, p.content_type});
+  return with_retries(config_, [&] { return impl_->http.Post(path.c_str(), items); });
+}
+
+int Client::get_stream(const std::string& path, const std::function<bool(std::string_view)>& on_chunk,
+                       std::string* error_body) {
+  // A client of its own: the stream's read timeout is the longest silence allowed.
+  httplib::Client h(config_.server);
+  configure(h, config_, config_.stream_timeout);
+  h.set_keep_alive(false);
+  auto delay = config_.backoff;
+  for (int attempt = 0;; ++attempt) {
+    bool ok_status = false, got_data = false, stopped = false;
+    std::string err;
+    httplib::Headers headers{{"Accept", "text/event-stream"}};
+    auto res = h.Get(
+        path.c_str(), headers,
+        [&](const httplib::Response& r) {
+          ok_status = r.status >= 200 && r.status < 300;
+          return true;
+        },
+        [&](const char* data, size_t n) {
+          if (!ok_status) {
+            err.append(data, n);
+            return true;
+          }
+          got_data = true;
+          if (!on_chunk(std::string_view(data, n))) {
+            stopped = true;
+            return false;
+          }
+          return true;
+        });
+    if (stopped) return 200;
+    const bool last = attempt >= config_.max_retries;
+    if (!res) {
+      if (got_data) return 200;  // the stream ended by a drop after data: the caller re-reads the state
+      if (last) throw UnreachableError(0, "unreachable", config_.server + ": " + httplib::to_string(res.error()));
+      std::this_thread::sleep_for(retry_wait(config_, delay, nullptr));
+    } else if ((res->status == 429 || res->status == 503) && !last) {
+      std::this_thread::sleep_for(retry_wait(config_, delay, &res.value()));
+    } else {
+      if (error_body) *error_body = err;
+      return res->status;
+    }
+    delay *= 2;
+  }
+}
 
 void throw_if_error(const Response& r) {
   if (r.status >= 200 && r.status < 300) return;
@@ -110,9 +197,10 @@ void throw_if_error(const Response& r) {
     auto j = nlohmann::json::parse(r.body);
     type = j.at("error").at("type").get<std::string>();
     message = j.at("error").at("message").get<std::string>();
-  } catch (...) {
+  } catch (const std::exception&) {
+    // not an API error body: keep the status-derived type and the raw text
   }
-  throw ClientError(r.status, type, message);
+  throw_client_error(r.status, type, message);
 }
 
 nlohmann::json Client::get_json(const std::string& path) {
