@@ -67,7 +67,8 @@ export function notify(kind, text) {
     h('span', {}, text),
     h('button', { class: 'msg-close', 'aria-label': 'Dismiss', onclick: () => item.remove() }, '×'));
   area.append(item);
-  if (kind !== 'error') setTimeout(() => item.remove(), 6000);
+  while (area.children.length > 3) area.firstChild.remove();  // the newest few only
+  if (kind !== 'error') setTimeout(() => item.remove(), 4000);
   return item;
 }
 export function showError(err, where) {

@@ -84,7 +84,7 @@ function importExportPanel() {
         h('thead', {}, h('tr', {}, h('th', {}, 'Line'), h('th', {}, 'Result'), h('th', {}, 'Caption'), h('th', {}, 'Detail'))),
         h('tbody', {}, lines.map((l, i) => h('tr', { class: l.error ? 'row-error' : '' },
           h('td', {}, l.line ?? i + 1),
-          h('td', {}, badge(l.error ? 'error' : (l.status || l.result || 'ok'), l.error ? 'rejected' : 'accepted')),
+          h('td', {}, l.error ? badge('error', 'rejected') : badge(l.status || 'ok', l.status || 'accepted')),
           h('td', {}, l.caption_id ?? (l.caption && l.caption.id) ?? '—'),
           h('td', { class: 'wrap' }, l.error ? (l.error.message || String(l.error)) : (l.created === false ? 'already imported' : '')))))));
       notify('ok', `Import finished: ${ok} of ${lines.length} lines.`);

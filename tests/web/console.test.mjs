@@ -141,3 +141,45 @@ test('a bad LiDAR file is refused with a message naming the field', async () => 
     await page.close();
   }
 });
+
+// A plan response as API.md gives it: five fanned trajectories of 11 poses, one selected.
+function samplePlan() {
+  const trajectories = [-0.5, -0.25, 0, 0.25, 0.5].map((curv, k) => ({
+    poses: Array.from({ length: 11 }, (_, i) => {
+      const s = i * 0.4;
+      return [s * Math.cos(curv * s / 2), s * Math.sin(curv * s / 2), curv * s];
+    }),
+    score: [0.12, 0.31, 0.71, 0.22, 0.09][k],
+  }));
+  return {
+    model_version: 'v0007', trajectories, selected: 2, control: { v: 0.42, omega: -0.1 },
+    context: { caption_id: 913, caption: 'A person walks towards the robot on the left; keep right.', similarity: 0.83 },
+    image_id: 5521, timing_ms: { decode: 0.8, image_encoder: 2.1, retrieve: 0.2, tpn: 1.4, tsm: 0.3, total: 5.0 },
+  };
+}
+
+test('a saved plan response opens in the plan viewer with its five trajectories', async () => {
+  const page = await openPage(browser, daemon);
+  try {
+    await gotoView(page, daemon, '#/plan');
+    await page.setInputFiles('#plan-json', { name: 'plan.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(samplePlan())) });
+    await page.waitForSelector('#plan-canvas');
+    assert.match(await page.getAttribute('#plan-canvas', 'aria-label'), /5 trajectories, selected 2/);
+    assert.equal(await page.$$eval('.traj-legend li', (li) => li.length), 5);
+    assert.match(await page.textContent('.traj-legend li.selected'), /τ2 score 0\.710/);
+    assert.match(await page.textContent('.plan-facts'), /v 0\.420 m\/s/);
+    assert.match(await page.textContent('.plan-facts'), /keep right/);
+    // the selected trajectory is drawn in its colour along the robot's heading
+    const drawn = await page.$eval('#plan-canvas', (cv) => {
+      const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+      let hits = 0;
+      for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 0x59) < 12 && Math.abs(d[i + 1] - 0xa1) < 12 && Math.abs(d[i + 2] - 0x4f) < 12) hits++;
+      return hits;
+    });
+    assert.ok(drawn > 200, `the selected trajectory covers ${drawn} pixels`);
+    await screenshot(page, 'console-plan-saved');
+    page.olivia.check();
+  } finally {
+    await page.close();
+  }
+});

@@ -123,6 +123,7 @@ test('caption images in the editor: write, accept the teacher, edit, reject, wit
 
     // The grid's badges follow: a is captioned.
     await page.waitForSelector(`.card[data-id="${a}"] .badge-captioned`);
+    await page.evaluate(() => document.querySelectorAll('.msg-ok').forEach((m) => m.remove()));
     await screenshot(page, 'console-editor');
   });
 });
