@@ -64,8 +64,6 @@ void BM_ImageEncoder(benchmark::State& state, const std::string& name) {
   for (auto _ : state) benchmark::DoNotOptimize(m->visual.encode(imgs, batch).data());
   state.counters["GFLOP/s"] = benchmark::Counter(image_flops(m->config(), batch) * 1e-9,
                                                  benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["ms/item"] = benchmark::Counter(
-      1e3 / batch, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
 void BM_TextEncoder(benchmark::State& state, const std::string& name) {
@@ -83,8 +81,6 @@ void BM_TextEncoder(benchmark::State& state, const std::string& name) {
   for (auto _ : state) benchmark::DoNotOptimize(m->text.encode(toks).data());
   state.counters["GFLOP/s"] = benchmark::Counter(text_flops(c, batch, len) * 1e-9,
                                                  benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["ms/item"] = benchmark::Counter(
-      1e3 / batch, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
 }  // namespace

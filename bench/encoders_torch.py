@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Times the SC-CLIP encoders in PyTorch (the reference of tests/model/parity) and in
 C++ (`olivia bench encoders --model DIR`) on the SAME weights, alternating in one run,
-and prints JSON with both timings and the ratios (torch / C++).
+and prints JSON with both timings (best of the rounds; wall-clock "ms" and process CPU
+time "cpu_ms", which is steadier on a shared machine) and the ratios (torch / C++).
+Run it with OpenBLAS for torch: LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread
 
   /usr/bin/python3 bench/encoders_torch.py --olivia build/release/client/olivia \
       --config lite --batch 1 --threads 1 --iters 50 --rounds 3
@@ -30,12 +32,13 @@ PRESETS = {
 
 
 def time_ms(fn, warmup, iters):
+    """(wall ms, process CPU ms) per call."""
     for _ in range(warmup):
         fn()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(iters):
         fn()
-    return (time.perf_counter() - t0) * 1000.0 / iters
+    return ((time.perf_counter() - t0) * 1000.0 / iters, (time.process_time() - c0) * 1000.0 / iters)
 
 
 def main():
@@ -48,6 +51,7 @@ def main():
     ap.add_argument("--rounds", type=int, default=3, help="alternating torch / C++ rounds; best of each")
     ap.add_argument("--text-len", type=int, default=77)
     ap.add_argument("--skip-text", action="store_true")
+    ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args()
 
     torch.set_num_threads(args.threads)
@@ -74,28 +78,32 @@ def main():
     sd["positional_embedding_res"] = sd["positional_embedding_res"][:args.text_len]
     short_model.load_state_dict(sd)
 
-    res = {"torch_image_ms_per_item": [], "torch_text_full_ctx_ms_per_item": [],
-           "torch_text_ms_per_item": [], "cpp_image_ms_per_item": [], "cpp_text_ms_per_item": []}
+    res = {}
+
+    def add(key, wall_cpu, per):
+        res.setdefault(key, []).append(wall_cpu[0] / per)
+        res.setdefault(key.replace("_ms_", "_cpu_ms_"), []).append(wall_cpu[1] / per)
+
     for _ in range(args.rounds):
         with torch.inference_mode():
-            res["torch_image_ms_per_item"].append(
-                time_ms(lambda: model.encode_image(images), 2, args.iters) / b)
+            add("torch_image_ms_per_item", time_ms(lambda: model.encode_image(images), args.warmup, args.iters), b)
             if not args.skip_text:
-                res["torch_text_full_ctx_ms_per_item"].append(
-                    time_ms(lambda: model.encode_text(full), 2, args.iters) / b)
-                res["torch_text_ms_per_item"].append(
-                    time_ms(lambda: short_model.encode_text(short), 2, args.iters) / b)
+                add("torch_text_full_ctx_ms_per_item", time_ms(lambda: model.encode_text(full), args.warmup, args.iters), b)
+                add("torch_text_ms_per_item", time_ms(lambda: short_model.encode_text(short), args.warmup, args.iters), b)
         out = subprocess.run([args.olivia, "bench", "encoders", "--model", work, "--batch", str(b),
                               "--iters", str(args.iters), "--threads", str(args.threads),
-                              "--text-len", str(args.text_len)], check=True, capture_output=True, text=True)
+                              "--text-len", str(2 if args.skip_text else args.text_len),
+                              "--warmup", str(args.warmup)], check=True, capture_output=True, text=True)
         j = json.loads(out.stdout)
-        res["cpp_image_ms_per_item"].append(j["image_ms_per_item"])
-        res["cpp_text_ms_per_item"].append(j["text_ms_per_item"])
+        for k in ("image_ms_per_item", "text_ms_per_item", "image_cpu_ms_per_item", "text_cpu_ms_per_item"):
+            res.setdefault("cpp_" + k, []).append(j[k])
     best = {k: min(vals) for k, vals in res.items() if vals}
-    best["image_speedup"] = best["torch_image_ms_per_item"] / best["cpp_image_ms_per_item"]
-    if not args.skip_text:
-        best["text_speedup"] = best["torch_text_ms_per_item"] / best["cpp_text_ms_per_item"]
-        best["text_speedup_vs_full_ctx"] = best["torch_text_full_ctx_ms_per_item"] / best["cpp_text_ms_per_item"]
+    for kind in ("ms", "cpu_ms"):
+        best[f"image_speedup_{kind}"] = best[f"torch_image_{kind}_per_item"] / best[f"cpp_image_{kind}_per_item"]
+        if not args.skip_text:
+            best[f"text_speedup_{kind}"] = best[f"torch_text_{kind}_per_item"] / best[f"cpp_text_{kind}_per_item"]
+            best[f"text_speedup_vs_full_ctx_{kind}"] = (best[f"torch_text_full_ctx_{kind}_per_item"] /
+                                                       best[f"cpp_text_{kind}_per_item"])
     best.update(config=args.config, batch=b, threads=args.threads, iters=args.iters, rounds=args.rounds,
                 text_len=args.text_len, torch=torch.__version__)
     print(json.dumps(best, indent=1))

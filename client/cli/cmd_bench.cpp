@@ -1,4 +1,6 @@
 // `olivia bench encoders`: inference speed of the SC-CLIP encoders.
+#include <time.h>
+
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -22,6 +24,7 @@ constexpr const char* kUsage =
     "Times the image encoder (SCIE) and the text encoder (SCTE) on random inputs after W\n"
     "warm-up runs (default 2) and prints JSON\n"
     "  {\"image_ms_per_item\": x, \"text_ms_per_item\": y, ...}\n"
+    "(wall-clock per item; *_cpu_ms_per_item is process CPU time, all threads)\n"
     "  --model DIR       a model directory (model.safetensors)\n"
     "  --config NAME     random weights of a preset instead: lite or vitb16\n"
     "  --batch N         items per call (default 1)\n"
@@ -43,13 +46,28 @@ int to_int(const std::string& s, const std::string& flag, int lo) {
   usage_error(flag + ": expected an integer >= " + std::to_string(lo) + ", got '" + s + "'");
 }
 
+double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+struct Timing {
+  double wall_ms = 0.0;  // per call
+  double cpu_ms = 0.0;   // process CPU time per call (all threads)
+};
+
 template <typename F>
-double ms_per_call(F&& f, int warmup, int iters) {
+Timing time_calls(F&& f, int warmup, int iters) {
   for (int i = 0; i < warmup; ++i) f();
+  const double c0 = process_cpu_ms();
   const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < iters; ++i) f();
   const auto t1 = std::chrono::steady_clock::now();
-  return std::chrono::duration<double, std::milli>(t1 - t0).count() / iters;
+  Timing t;
+  t.wall_ms = std::chrono::duration<double, std::milli>(t1 - t0).count() / iters;
+  t.cpu_ms = (process_cpu_ms() - c0) / iters;
+  return t;
 }
 
 int run_encoders(const std::vector<std::string>& args) {
@@ -87,9 +105,12 @@ int run_encoders(const std::vector<std::string>& args) {
     for (int k = 0; k < text_len - 2; ++k) row.push_back(id(rng));
     row.push_back(c.vocab_size - 1);
   }
-  const double img = ms_per_call([&] { (void)model->visual.encode(images, batch); }, warmup, iters);
-  const double txt = ms_per_call([&] { (void)model->text.encode(tokens); }, warmup, iters);
-  nlohmann::json out = {{"image_ms_per_item", img / batch}, {"text_ms_per_item", txt / batch},
+  const Timing img = time_calls([&] { (void)model->visual.encode(images, batch); }, warmup, iters);
+  const Timing txt = time_calls([&] { (void)model->text.encode(tokens); }, warmup, iters);
+  nlohmann::json out = {{"image_ms_per_item", img.wall_ms / batch},
+                        {"text_ms_per_item", txt.wall_ms / batch},
+                        {"image_cpu_ms_per_item", img.cpu_ms / batch},
+                        {"text_cpu_ms_per_item", txt.cpu_ms / batch},
                         {"batch", batch}, {"iters", iters}, {"threads", threads},
                         {"text_len", text_len}, {"model", model_dir.empty() ? config : model_dir}};
   std::printf("%s\n", out.dump().c_str());
