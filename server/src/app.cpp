@@ -1,6 +1,7 @@
 #include "olivia/server/app.hpp"
 
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 
 #include "olivia/server/log.hpp"
@@ -9,37 +10,6 @@
 namespace olivia::server {
 
 namespace fs = std::filesystem;
-
-std::shared_ptr<const ServingModel> load_serving_model(const fs::path& dir,
-                                                       const std::string& version) {
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) {
-    throw Error(ErrorKind::kNotFound, "model directory " + dir.string() + " does not exist");
-  }
-  for (const char* f : {"config.json", "model.safetensors"}) {
-    if (!fs::is_regular_file(dir / f, ec)) {
-      throw Error(ErrorKind::kNotFound, "model directory " + dir.string() + " has no " + f);
-    }
-  }
-  auto m = std::make_shared<ServingModel>();
-  m->version = version;
-  m->dir = dir;
-  auto read_json = [&](const char* name, bool required) {
-    std::ifstream in(dir / name);
-    if (!in) {
-      if (required) throw Error(ErrorKind::kNotFound, dir.string() + "/" + name + " is unreadable");
-      return nlohmann::json::object();
-    }
-    try {
-      return nlohmann::json::parse(in);
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(ErrorKind::kCorrupt, dir.string() + "/" + name + ": " + e.what());
-    }
-  };
-  m->config = read_json("config.json", true);
-  m->card = read_json("card.json", false);
-  return m;
-}
 
 App::App(ServerConfig config) : config_(std::move(config)) {
   set_log_level(config_.log_level);
@@ -51,6 +21,55 @@ App::App(ServerConfig config) : config_(std::move(config)) {
                 "refusing to listen on " + config_.host +
                     " without API tokens: pass --tokens FILE or run `oliviad token create`");
   }
+  blobs_ = std::make_unique<store::BlobStore>(fs::path(config_.data_dir) / "blobs");
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  plan_gate_ = std::make_unique<AdmissionGate>(std::min(cores, config_.threads), config_.plan_queue_depth);
+  buffer_ = std::make_unique<LluBuffer>(*db_, *blobs_, config_.llu_dedup_cosine,
+                                        static_cast<std::size_t>(config_.buffer_queue));
+  jobs_ = std::make_unique<JobRunner>(*db_, config_.job_lease_seconds, 2);
+  if (!config_.teacher_url.empty()) {
+    TeacherConfig tc;
+    tc.url = config_.teacher_url;
+    tc.model = config_.teacher_model;
+    tc.prompt = config_.teacher_prompt;
+    if (const char* key = std::getenv(config_.teacher_key_env.c_str())) tc.api_key = key;
+    teacher_ = std::make_unique<Teacher>(tc);
+    teacher_queue_ = std::make_unique<TeacherQueue>(*teacher_, *db_, *blobs_,
+                                                    [this](std::int64_t id) { caption_changed(id); });
+  }
+  metrics_.add_gauge("olivia_plan_queue", "Plans computing and waiting for a slot.", [this] {
+    return std::vector<std::pair<std::string, double>>{{"state=\"running\"", plan_gate_->running()},
+                                                       {"state=\"waiting\"", plan_gate_->waiting()}};
+  });
+  metrics_.add_gauge("olivia_llu_buffer", "LLU buffer: images by status and frames waiting to be stored.", [this] {
+    std::vector<std::pair<std::string, double>> v;
+    try {
+      db_->read([&](store::Connection& c) {
+        for (const char* st : {"buffered", "captioned", "trained", "rejected"}) {
+          v.emplace_back(std::string("status=\"") + st + "\"", static_cast<double>(store::count_images(c, st)));
+        }
+      });
+    } catch (const std::exception&) {
+    }
+    v.emplace_back("status=\"queued\"", static_cast<double>(buffer_->depth()));
+    return v;
+  });
+  metrics_.add_gauge("olivia_jobs", "Jobs by state.", [this] {
+    std::vector<std::pair<std::string, double>> v;
+    try {
+      db_->read([&](store::Connection& c) {
+        auto st = c.prepare("SELECT state, COUNT(*) FROM jobs GROUP BY state");
+        while (st.step()) v.emplace_back("state=\"" + st.col_text(0) + "\"", static_cast<double>(st.col_int(1)));
+      });
+    } catch (const std::exception&) {
+    }
+    return v;
+  });
+  metrics_.add_gauge("olivia_bank_size", "Captions in the text bank D_T of the served model.", [this] {
+    std::vector<std::pair<std::string, double>> v;
+    if (auto m = model_.get()) v.emplace_back("", m->bank ? static_cast<double>(m->bank->size()) : 0.0);
+    return v;
+  });
   metrics_.add_gauge("olivia_model_info", "The active model version (value 1).", [this] {
     std::vector<std::pair<std::string, double>> v;
     if (auto m = model_.get()) v.emplace_back("version=\"" + m->version + "\"", 1);
@@ -60,11 +79,66 @@ App::App(ServerConfig config) : config_(std::move(config)) {
     return std::vector<std::pair<std::string, double>>{{"", not_ready_reason().empty() ? 1.0 : 0.0}};
   });
   register_service_routes();
+  register_feature_routes();
+  register_job_handlers();
 }
 
-App::~App() { wait_model_load(); }
+App::~App() {
+  wait_model_load();
+  stop_background();
+}
 
-fs::path App::resolve_model_dir(std::string& version) const {
+void App::stop_background() {
+  if (jobs_) jobs_->stop();
+  if (teacher_queue_) teacher_queue_->stop();
+  if (buffer_) buffer_->stop();
+}
+
+std::shared_ptr<const ServingModel> App::serving() const {
+  auto m = model_.get();
+  if (!m) throw Error(ErrorKind::kUnavailable, not_ready_reason().empty() ? "no model loaded" : not_ready_reason());
+  return m;
+}
+
+void App::publish(std::shared_ptr<const ServingModel> m) { model_.set(std::move(m)); }
+
+fs::path App::models_dir() const { return fs::path(config_.data_dir) / "models"; }
+
+AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wait) {
+  std::unique_lock lock(mu_);
+  if (running_ < running_max_) {
+    ++running_;
+    return Ticket(this);
+  }
+  if (waiting_ >= queue_max_) return Ticket(nullptr);
+  ++waiting_;
+  const bool got = cv_.wait_for(lock, max_wait, [&] { return running_ < running_max_; });
+  --waiting_;
+  if (!got) return Ticket(nullptr);
+  ++running_;
+  return Ticket(this);
+}
+
+void AdmissionGate::release() {
+  {
+    std::lock_guard lock(mu_);
+    --running_;
+  }
+  cv_.notify_one();
+}
+
+int AdmissionGate::running() const {
+  std::lock_guard lock(mu_);
+  return running_;
+}
+
+int AdmissionGate::waiting() const {
+  std::lock_guard lock(mu_);
+  return waiting_;
+}
+
+fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {
+  from_store = false;
   if (!config_.model_dir.empty()) {
     version = fs::path(config_.model_dir).filename().string();
     return config_.model_dir;
@@ -75,6 +149,7 @@ fs::path App::resolve_model_dir(std::string& version) const {
     return std::make_pair(st.col_text(0), st.col_text(1));
   });
   if (active) {
+    from_store = true;
     version = active->first;
     fs::path dir = active->second;
     return dir.is_absolute() ? dir : fs::path(config_.data_dir) / dir;
@@ -88,9 +163,33 @@ void App::start_model_load() {
   loader_ = std::thread([this] {
     std::string version;
     try {
-      auto dir = resolve_model_dir(version);
+      bool from_store = false;
+      auto dir = fs::absolute(resolve_model_dir(version, from_store));
       auto t0 = std::chrono::steady_clock::now();
-      model_.set(load_serving_model(dir, version));
+      auto m = load_serving_model(dir, version);
+      if (!from_store) {
+        // Register the version (the bundled default or --model) so that fine-tunes have
+        // a parent and a rollback target.
+        db_->write([&](store::Connection& c) {
+          if (!store::get_model(c, version)) {
+            store::ModelRecord rec;
+            rec.version = version;
+            rec.dir = dir.string();
+            rec.card = m->card;
+            store::insert_model(c, rec);
+          }
+          auto act = store::active_model(c);
+          if (!act || act->version != version) {
+            store::set_active_model(c, version);
+            store::audit(c, "startup", "model.activate", "model:" + version, {{"dir", dir.string()}});
+          }
+        });
+      }
+      {
+        std::lock_guard lock(bank_mu_);
+        m = m->with_bank(bank_for(*m, false));
+        publish(m);
+      }
       double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       {
         std::lock_guard lock(state_mu_);
@@ -102,6 +201,7 @@ void App::start_model_load() {
       model_error_ = std::string("no model loaded: ") + e.what();
       log_warn("model not loaded", {{"reason", e.what()}});
     }
+    jobs_->start();
   });
 }
 

@@ -131,6 +131,22 @@ const std::vector<Option>& options() {
                        &ServerConfig::llu_dedup_cosine, -1.0, 1.0));
     t.push_back(number("--bank-size", "OLIVIA_BANK_SIZE", "seed captions in the text bank D_T",
                        &ServerConfig::bank_size, 0, 10'000'000));
+    t.push_back(text("--bank-seed", "OLIVIA_BANK_SEED", "FILE",
+                     "seed captions of D_T: a dataset manifest.jsonl (train split), a bank.jsonl or one "
+                     "caption a line (default: the model version's bank.jsonl)",
+                     &ServerConfig::bank_seed));
+    t.push_back(number("--llu-steps", "OLIVIA_LLU_STEPS", "optimiser steps of one llu_update job",
+                       &ServerConfig::llu_steps, 1, 100000));
+    t.push_back(number("--llu-lr", "OLIVIA_LLU_LR", "AdamW learning rate of llu_update",
+                       &ServerConfig::llu_lr, 0.0, 1.0));
+    t.push_back(number("--llu-probe-drop", "OLIVIA_LLU_PROBE_DROP",
+                       "llu_update gate: largest allowed drop of the probe set's top-1 retrieval (0..1)",
+                       &ServerConfig::llu_probe_drop, 0.0, 1.0));
+    t.push_back(number("--buffer-queue", "OLIVIA_BUFFER_QUEUE",
+                       "plan frames waiting to enter the LLU buffer; past it they are dropped",
+                       &ServerConfig::buffer_queue, 1, 100000));
+    t.push_back(number("--job-lease", "OLIVIA_JOB_LEASE", "seconds of a running job's lease (renewed each step)",
+                       &ServerConfig::job_lease_seconds, 2, 3600));
     t.push_back(text("--teacher-url", "OLIVIA_TEACHER_URL", "URL",
                      "OpenAI-compatible chat-completions endpoint of the teacher VLM",
                      &ServerConfig::teacher_url));
@@ -139,6 +155,9 @@ const std::vector<Option>& options() {
     t.push_back(text("--teacher-key-env", "OLIVIA_TEACHER_KEY_ENV", "VAR",
                      "environment variable holding the teacher's API key",
                      &ServerConfig::teacher_key_env));
+    t.push_back(text("--teacher-prompt", "OLIVIA_TEACHER_PROMPT", "TEXT",
+                     "system prompt for the teacher (default: built in; asks for {\"long\", \"short\"} JSON)",
+                     &ServerConfig::teacher_prompt));
     const ServerConfig defaults;
     for (auto& o : t) o.info.default_value = o.get(defaults);
     return t;
@@ -242,6 +261,9 @@ std::vector<std::string> validate(const ServerConfig& c) {
   }
   if (!c.tokens_file.empty() && !std::filesystem::is_regular_file(c.tokens_file, ec)) {
     errors.push_back("--tokens: " + c.tokens_file + " is not a readable file");
+  }
+  if (!c.bank_seed.empty() && !std::filesystem::is_regular_file(c.bank_seed, ec)) {
+    errors.push_back("--bank-seed: " + c.bank_seed + " is not a readable file");
   }
   if (!c.teacher_url.empty() && c.teacher_url.rfind("http://", 0) != 0 &&
       c.teacher_url.rfind("https://", 0) != 0) {

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "olivia/server/log.hpp"
+#include "olivia/server/teacher.hpp"
 
 namespace olivia::server {
 
@@ -189,6 +190,42 @@ int HttpServer::bind() {
 void HttpServer::run() { impl_->svr.listen_after_bind(); }
 void HttpServer::stop() { impl_->svr.stop(); }
 bool HttpServer::running() const { return impl_->svr.is_running(); }
+
+HttpClientResult http_post_json(const std::string& url, const std::string& body,
+                                const std::vector<std::pair<std::string, std::string>>& headers, int timeout_s) {
+  HttpClientResult out;
+  // Split scheme://host[:port] from the path.
+  const auto scheme_end = url.find("://");
+  if (scheme_end == std::string::npos) {
+    out.error = "not an http(s) URL";
+    return out;
+  }
+  const auto path_start = url.find('/', scheme_end + 3);
+  const std::string origin = path_start == std::string::npos ? url : url.substr(0, path_start);
+  const std::string path = path_start == std::string::npos ? "/" : url.substr(path_start);
+  try {
+    httplib::Client cli(origin);
+    if (!cli.is_valid()) {
+      out.error = "unsupported URL (https needs an OpenSSL build of cpp-httplib)";
+      return out;
+    }
+    cli.set_connection_timeout(std::min(timeout_s, 10), 0);
+    cli.set_read_timeout(timeout_s, 0);
+    cli.set_write_timeout(timeout_s, 0);
+    httplib::Headers h;
+    for (const auto& [k, v] : headers) h.emplace(k, v);
+    auto res = cli.Post(path, h, body, "application/json");
+    if (!res) {
+      out.error = httplib::to_string(res.error());
+      return out;
+    }
+    out.status = res->status;
+    out.body = res->body;
+  } catch (const std::exception& e) {
+    out.error = e.what();
+  }
+  return out;
+}
 
 int run_daemon(const ServerConfig& config) {
   // Block the termination signals in every thread; one thread waits for them.

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <fstream>
 
+#include "daemon_helpers.hpp"
 #include "server_fixture.hpp"
 
 namespace olivia::server {
@@ -51,9 +52,7 @@ std::string raw_request(int port, const std::string& bytes) {
 }
 
 ServerConfig with_model_dir(const std::filesystem::path& dir) {
-  std::filesystem::create_directories(dir);
-  olivia::test::write_file(dir / "config.json", R"({"preset": "test"})");
-  olivia::test::write_file(dir / "model.safetensors", "");
+  olivia::test::write_lite_model(dir);
   ServerConfig c;
   c.model_dir = dir.string();
   return c;

@@ -5,6 +5,8 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -13,24 +15,15 @@
 
 #include "olivia/server/auth.hpp"
 #include "olivia/server/config.hpp"
+#include "olivia/server/engine.hpp"
+#include "olivia/server/jobs.hpp"
+#include "olivia/server/teacher.hpp"
 #include "olivia/server/http_types.hpp"
 #include "olivia/server/metrics.hpp"
 #include "olivia/store/database.hpp"
+#include "olivia/store/records.hpp"
 
 namespace olivia::server {
-
-// A model version ready to serve. Immutable once published; plan handlers hold a
-// shared_ptr for the length of a request, so a swap never pulls it from under them.
-struct ServingModel {
-  std::string version;
-  std::filesystem::path dir;
-  nlohmann::json config;
-  nlohmann::json card;
-};
-
-// Loads a model version directory; throws olivia::Error naming what is missing.
-std::shared_ptr<const ServingModel> load_serving_model(const std::filesystem::path& dir,
-                                                       const std::string& version);
 
 class ModelSlot {
  public:
@@ -46,6 +39,37 @@ class ModelSlot {
  private:
   mutable std::mutex mu_;
   std::shared_ptr<const ServingModel> model_;
+};
+
+// Bounded admission for plan requests: at most `running` plans compute at once, at
+// most `queue` more wait for a slot; past that, or after waiting `max_wait`, the
+// request is refused (429 with Retry-After) instead of piling up.
+class AdmissionGate {
+ public:
+  AdmissionGate(int running, int queue) : running_max_(running), queue_max_(queue) {}
+  class Ticket {
+   public:
+    explicit Ticket(AdmissionGate* g) : g_(g) {}
+    Ticket(Ticket&& o) noexcept : g_(o.g_) { o.g_ = nullptr; }
+    Ticket(const Ticket&) = delete;
+    ~Ticket() {
+      if (g_) g_->release();
+    }
+    explicit operator bool() const { return g_ != nullptr; }
+
+   private:
+    AdmissionGate* g_;
+  };
+  Ticket try_enter(std::chrono::milliseconds max_wait);
+  int running() const;
+  int waiting() const;
+
+ private:
+  void release();
+  const int running_max_, queue_max_;
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  int running_ = 0, waiting_ = 0;
 };
 
 class App {
@@ -76,14 +100,48 @@ class App {
   store::Database& db() { return *db_; }
   TokenAuth& auth() { return *auth_; }
   ModelSlot& model() { return model_; }
+  const store::BlobStore& blobs() const { return *blobs_; }
+  AdmissionGate& plan_gate() { return *plan_gate_; }
+  LluBuffer& buffer() { return *buffer_; }
+  JobRunner& jobs() { return *jobs_; }
+  const Teacher* teacher() const { return teacher_.get(); }
+  TeacherQueue* teacher_queue() { return teacher_queue_.get(); }
+  // The served model, or 503 while none is loaded.
+  std::shared_ptr<const ServingModel> serving() const;
+
+  // ---- the lifelong-learning loop (app_lifecycle.cpp) ----
+  // D_T for `m`: the stored bank of its version, else seed captions (a randomised
+  // subset of --bank-seed or the version's bank.jsonl, size --bank-size) plus every
+  // accepted caption, embedded with m's F_T and stored.
+  std::shared_ptr<const BankIndex> bank_for(const ServingModel& m, bool rebuild);
+  // Loads a stored version, attaches its bank, marks it active in the store (audit
+  // log) and swaps it in. Plans in flight finish on the model they hold.
+  std::shared_ptr<const ServingModel> activate_version(const std::string& version, const std::string& actor);
+  // After a caption changed: keeps D_T in step and queues llu_update when |B| images
+  // have accepted captions.
+  void caption_changed(std::int64_t caption_id);
+  // Queues an llu_update job when --llu-batch captioned images wait and none is pending.
+  std::optional<std::int64_t> maybe_queue_llu(const std::string& actor);
+  std::filesystem::path models_dir() const;
+  void stop_background();  // stops jobs, buffer and teacher threads (before the store closes)
 
  private:
   void register_service_routes();
-  std::filesystem::path resolve_model_dir(std::string& version) const;
+  void register_feature_routes();
+  void register_job_handlers();
+  std::filesystem::path resolve_model_dir(std::string& version, bool& from_store) const;
+  void publish(std::shared_ptr<const ServingModel> m);
 
   ServerConfig config_;
   std::unique_ptr<store::Database> db_;
   std::unique_ptr<TokenAuth> auth_;
+  std::unique_ptr<store::BlobStore> blobs_;
+  std::unique_ptr<AdmissionGate> plan_gate_;
+  std::unique_ptr<LluBuffer> buffer_;
+  std::unique_ptr<JobRunner> jobs_;
+  std::unique_ptr<Teacher> teacher_;
+  std::unique_ptr<TeacherQueue> teacher_queue_;
+  std::mutex bank_mu_;  // serialises changes to D_T and model swaps
   Metrics metrics_;
   Router router_;
   ModelSlot model_;

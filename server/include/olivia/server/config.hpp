@@ -38,10 +38,17 @@ struct ServerConfig {
   double llu_sample = 1.0;       // share of plan frames kept in the buffer
   double llu_dedup_cosine = 0.98;  // frames closer than this to a buffered one are dropped
   int bank_size = 2000;          // seed captions in D_T
+  std::string bank_seed;         // file of seed captions (dataset manifest.jsonl, bank.jsonl or text)
+  int llu_steps = 30;            // optimiser steps of one llu_update (Eq. 4 on the batch)
+  double llu_lr = 1e-5;          // AdamW learning rate of llu_update
+  double llu_probe_drop = 0.05;  // gate: largest allowed drop of probe-set top-1 retrieval
+  int buffer_queue = 256;        // frames waiting to enter the LLU buffer; past it they are dropped
+  int job_lease_seconds = 30;    // a running job's lease; renewed at each step
   // Teacher VLM (OpenAI-compatible chat completions); empty URL = operators caption.
   std::string teacher_url;
   std::string teacher_model = "gpt-4o";
   std::string teacher_key_env = "OLIVIA_TEACHER_API_KEY";
+  std::string teacher_prompt;    // empty: the built-in prompt (server/src/teacher.cpp)
 
   bool loopback() const;
   std::string listen() const { return host + ":" + std::to_string(port); }

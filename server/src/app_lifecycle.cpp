@@ -1,0 +1,181 @@
+// The lifelong-learning loop around the served model: D_T (build, grow, rebuild),
+// activation (hot swap, rollback) and the automatic llu_update trigger.
+#include <algorithm>
+
+#include "olivia/server/app.hpp"
+#include "olivia/server/log.hpp"
+
+namespace olivia::server {
+
+namespace fs = std::filesystem;
+using model::Mat;
+
+namespace {
+
+std::shared_ptr<const BankIndex> index_from(const std::string& version, const std::vector<store::BankEntry>& rows,
+                                            int dim) {
+  std::vector<BankIndex::Entry> entries;
+  Mat m(static_cast<Eigen::Index>(rows.size()), dim);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (static_cast<int>(rows[i].embedding.size()) != dim) return nullptr;
+    entries.push_back({rows[i].id, rows[i].caption_id, rows[i].text});
+    m.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const model::RowVec>(rows[i].embedding.data(), dim);
+  }
+  return std::make_shared<BankIndex>(version, std::move(entries), std::move(m));
+}
+
+std::vector<float> row_vector(const Mat& m, Eigen::Index r) {
+  std::vector<float> v(static_cast<std::size_t>(m.cols()));
+  for (Eigen::Index c = 0; c < m.cols(); ++c) v[static_cast<std::size_t>(c)] = m(r, c);
+  return v;
+}
+
+}  // namespace
+
+std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebuild) {
+  if (!rebuild) {
+    auto rows = db_->read([&](store::Connection& c) { return store::load_bank(c, m.version); });
+    if (!rows.empty()) {
+      if (auto idx = index_from(m.version, rows, m.embed_dim())) return idx;
+      log_warn("stored text bank does not match the model's width; rebuilding", {{"version", m.version}});
+    }
+  }
+  // Seeds: those already chosen for an earlier bank (so D_T keeps its subset across
+  // versions), else a randomised subset of --bank-seed or the version's bank.jsonl.
+  std::vector<std::string> seeds = db_->read([&](store::Connection& c) {
+    std::vector<std::string> out;
+    auto st = c.prepare(
+        "SELECT text FROM bank_entries WHERE caption_id IS NULL AND model_version = "
+        "(SELECT model_version FROM bank_entries WHERE caption_id IS NULL ORDER BY id DESC LIMIT 1) ORDER BY id");
+    while (st.step()) out.push_back(st.col_text(0));
+    return out;
+  });
+  if (seeds.empty()) {
+    std::vector<std::string> all = !config_.bank_seed.empty() ? read_seed_captions(config_.bank_seed) : m.seed_captions;
+    seeds = random_subset(std::move(all), static_cast<std::size_t>(config_.bank_size), 20240917);
+  }
+  auto accepted = db_->read([](store::Connection& c) { return store::accepted_captions(c); });
+  std::vector<std::string> texts = seeds;
+  for (const auto& a : accepted) texts.push_back(a.long_text);
+  const Mat emb = embed_texts_chunked(m, texts);
+  std::vector<store::BankEntry> rows;
+  rows.reserve(texts.size());
+  for (std::size_t i = 0; i < texts.size(); ++i) {
+    store::BankEntry e;
+    if (i >= seeds.size()) e.caption_id = accepted[i - seeds.size()].id;
+    e.text = texts[i];
+    e.embedding = row_vector(emb, static_cast<Eigen::Index>(i));
+    rows.push_back(std::move(e));
+  }
+  auto stored = db_->write([&](store::Connection& c) {
+    store::replace_bank(c, m.version, rows);
+    return store::load_bank(c, m.version);
+  });
+  log_info("text bank built", {{"version", m.version}, {"seed", seeds.size()}, {"accepted", accepted.size()}});
+  auto idx = index_from(m.version, stored, m.embed_dim());
+  if (!idx) throw Error(ErrorKind::kInternal, "text bank: embedding width mismatch");
+  return idx;
+}
+
+std::shared_ptr<const ServingModel> App::activate_version(const std::string& version, const std::string& actor) {
+  auto rec = db_->read([&](store::Connection& c) { return store::get_model(c, version); });
+  if (!rec) throw Error(ErrorKind::kNotFound, "model version '" + version + "' does not exist");
+  fs::path dir = rec->dir;
+  if (!dir.is_absolute()) dir = fs::path(config_.data_dir) / dir;
+  std::shared_ptr<const ServingModel> m;
+  try {
+    m = load_serving_model(dir, version);
+  } catch (const Error& e) {
+    throw Error(ErrorKind::kConflict, "model version '" + version + "' cannot be loaded: " + e.what());
+  }
+  std::lock_guard lock(bank_mu_);
+  m = m->with_bank(bank_for(*m, false));
+  const auto previous = model_.get();
+  db_->write([&](store::Connection& c) {
+    store::set_active_model(c, version);
+    store::audit(c, actor, "model.activate", "model:" + version,
+                 {{"previous", previous ? nlohmann::json(previous->version) : nlohmann::json()}});
+  });
+  publish(m);
+  {
+    std::lock_guard s(state_mu_);
+    model_error_.clear();
+  }
+  log_info("model activated", {{"version", version}, {"actor", actor}});
+  return m;
+}
+
+void App::caption_changed(std::int64_t caption_id) {
+  try {
+    std::lock_guard lock(bank_mu_);
+    auto m = model_.get();
+    auto cap = db_->read([&](store::Connection& c) { return store::get_caption(c, caption_id); });
+    if (m && m->bank) {
+      const auto& old = *m->bank;
+      std::vector<store::BankEntry> rows;
+      std::optional<store::BankEntry> added;
+      if (cap && cap->status == "accepted") {
+        store::BankEntry e;
+        e.caption_id = caption_id;
+        e.text = cap->long_text;
+        e.embedding = row_vector(m->embed_texts({cap->long_text}), 0);
+        added = e;
+      }
+      const bool had = std::any_of(old.entries().begin(), old.entries().end(),
+                                   [&](const BankIndex::Entry& e) { return e.caption_id == caption_id; });
+      if (had || added) {
+        std::int64_t new_id = 0;
+        db_->write([&](store::Connection& c) {
+          c.prepare("DELETE FROM bank_entries WHERE caption_id = ?1 AND model_version = ?2")
+              .bind(1, caption_id)
+              .bind(2, m->version)
+              .run();
+          if (added) new_id = store::append_bank_entry(c, m->version, *added);
+        });
+        std::vector<BankIndex::Entry> entries;
+        std::vector<Eigen::Index> keep;
+        for (std::size_t i = 0; i < old.size(); ++i) {
+          if (old.entry(i).caption_id == caption_id) continue;
+          entries.push_back(old.entry(i));
+          keep.push_back(static_cast<Eigen::Index>(i));
+        }
+        Mat rows_m(static_cast<Eigen::Index>(keep.size() + (added ? 1 : 0)), m->embed_dim());
+        for (std::size_t i = 0; i < keep.size(); ++i) rows_m.row(static_cast<Eigen::Index>(i)) = old.rows().row(keep[i]);
+        if (added) {
+          entries.push_back({new_id, caption_id, added->text});
+          rows_m.row(rows_m.rows() - 1) = Eigen::Map<const model::RowVec>(added->embedding.data(), m->embed_dim());
+        }
+        publish(m->with_bank(std::make_shared<BankIndex>(m->version, std::move(entries), std::move(rows_m))));
+      }
+    }
+  } catch (const std::exception& e) {
+    log_warn("text bank not updated after a caption change", {{"caption_id", caption_id}, {"detail", e.what()}});
+  }
+  maybe_queue_llu("auto");
+}
+
+std::optional<std::int64_t> App::maybe_queue_llu(const std::string& actor) {
+  std::optional<std::int64_t> id;
+  try {
+    id = db_->write([&](store::Connection& c) -> std::optional<std::int64_t> {
+      if (store::job_pending(c, "llu_update")) return std::nullopt;
+      if (store::count_images(c, std::string("captioned")) < config_.llu_batch) return std::nullopt;
+      auto batch = store::captioned_batch(c, config_.llu_batch);
+      if (static_cast<int>(batch.size()) < config_.llu_batch) return std::nullopt;
+      nlohmann::json ids = nlohmann::json::array();
+      for (const auto& p : batch) ids.push_back(p.image_id);
+      const auto job = store::enqueue_job(c, "llu_update", {{"image_ids", ids}, {"trigger", "buffer"}});
+      store::audit(c, actor, "job.create", "job:" + std::to_string(job), {{"kind", "llu_update"}, {"images", ids.size()}});
+      return job;
+    });
+  } catch (const std::exception& e) {
+    log_warn("could not queue llu_update", {{"detail", e.what()}});
+  }
+  if (id) {
+    log_info("llu_update queued", {{"job", *id}, {"batch", config_.llu_batch}});
+    jobs_->wake();
+  }
+  return id;
+}
+
+}  // namespace olivia::server

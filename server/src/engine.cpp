@@ -1,0 +1,289 @@
+// ServingModel: encoders, tokenizer, planner and D_T of one model version.
+#include "olivia/server/engine.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <numeric>
+#include <random>
+
+#include "olivia/model/ops.hpp"
+
+#if OLIVIA_HAVE_PIPELINE
+#include "olivia/model/pipeline.hpp"
+#endif
+
+namespace olivia::server {
+
+namespace fs = std::filesystem;
+using model::Mat;
+using model::RowVec;
+
+namespace {
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+// ---- BankIndex ------------------------------------------------------------------
+
+BankIndex::BankIndex(std::string model_version, std::vector<Entry> entries, Mat rows)
+    : model_version_(std::move(model_version)), entries_(std::move(entries)), rows_(std::move(rows)) {
+  if (static_cast<std::size_t>(rows_.rows()) != entries_.size()) {
+    throw Error(ErrorKind::kInternal, "bank: rows and entries differ in number");
+  }
+}
+
+std::vector<BankIndex::Hit> BankIndex::top_k(const RowVec& query, int k) const {
+  std::vector<Hit> out;
+  if (entries_.empty() || k <= 0 || query.cols() != rows_.cols()) return out;
+  const Eigen::VectorXf sims = rows_ * query.transpose();
+  std::vector<int> idx(static_cast<std::size_t>(sims.size()));
+  std::iota(idx.begin(), idx.end(), 0);
+  const auto kk = std::min<std::size_t>(static_cast<std::size_t>(k), idx.size());
+  std::partial_sort(idx.begin(), idx.begin() + static_cast<std::ptrdiff_t>(kk), idx.end(), [&](int a, int b) {
+    return sims[a] > sims[b] || (sims[a] == sims[b] && a < b);
+  });
+  for (std::size_t i = 0; i < kk; ++i) out.push_back({idx[i], sims[idx[i]]});
+  return out;
+}
+
+// ---- the planner ------------------------------------------------------------------
+
+class Planner {
+ public:
+#if OLIVIA_HAVE_PIPELINE
+  std::shared_ptr<const model::Pipeline> pipeline;
+#endif
+};
+
+namespace {
+
+// Without a TPN/TSM: five constant-curvature candidates towards the goal, and the one
+// the retrieved caption's action words favour (right/left/stop), else the one that
+// heads at the goal. Honest placeholder until the model carries tpn.* and tsm.*.
+void geometric_plan(const PlanInput& in, const std::string& caption, PlanOutput& out) {
+  const double gx = in.goal[0], gy = in.goal[1];
+  const double dist = std::hypot(gx, gy);
+  const double bearing = std::atan2(gy, gx);
+  const double dt = 0.4;
+  const double v = std::clamp(dist / 4.0, 0.0, 1.0);
+  const std::array<double, 5> offsets = {0.6, 0.3, 0.0, -0.3, -0.6};  // rad of heading change
+  for (double off : offsets) {
+    PlanOutput::Trajectory t;
+    const double omega = std::clamp((bearing + off) / (10 * dt), -1.5, 1.5);
+    double x = 0, y = 0, phi = 0;
+    t.poses.push_back({0, 0, 0});
+    for (int i = 0; i < 10; ++i) {
+      phi += omega * dt;
+      x += v * dt * std::cos(phi);
+      y += v * dt * std::sin(phi);
+      t.poses.push_back({x, y, phi});
+    }
+    t.score = static_cast<float>(-std::abs(off));
+    out.trajectories.push_back(std::move(t));
+  }
+  std::string lower = caption;
+  std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
+  int pick = 2;
+  if (lower.find("right") != std::string::npos) pick = 3;
+  if (lower.find("left") != std::string::npos && lower.find("right") == std::string::npos) pick = 1;
+  for (std::size_t k = 0; k < out.trajectories.size(); ++k) {
+    out.trajectories[k].score = -static_cast<float>(std::abs(static_cast<int>(k) - pick));
+  }
+  out.selected = pick;
+  const bool stop = lower.find("stop") != std::string::npos || lower.find("wait") != std::string::npos;
+  const auto& p1 = out.trajectories[static_cast<std::size_t>(pick)].poses[1];
+  out.v = stop ? 0.0 : std::hypot(p1[0], p1[1]) / dt;
+  out.omega = stop ? 0.0 : p1[2] / dt;
+  out.planner = "geometric";
+}
+
+}  // namespace
+
+// ---- ServingModel -------------------------------------------------------------------
+
+RowVec ServingModel::embed_image(const model::RgbImage& image) const {
+  auto chw = model::preprocess_rgb(image, preprocess);
+  Mat e = clip->embed_images(chw, 1);
+  return e.row(0);
+}
+
+std::vector<std::vector<std::int32_t>> ServingModel::tokenize(const std::vector<std::string>& texts) const {
+  std::vector<std::vector<std::int32_t>> rows;
+  rows.reserve(texts.size());
+  for (const auto& t : texts) {
+    auto ids = tokenizer->tokenize(t, static_cast<std::size_t>(context_length));
+    // tokenize() zero-pads to the context; the encoder wants the row up to its end token.
+    std::size_t n = ids.size();
+    while (n > 2 && ids[n - 1] == 0) --n;
+    ids.resize(n);
+    rows.push_back(std::move(ids));
+  }
+  return rows;
+}
+
+Mat ServingModel::embed_token_ids(const std::vector<std::vector<std::int32_t>>& rows) const {
+  return clip->embed_texts(rows);
+}
+
+Mat ServingModel::embed_texts(const std::vector<std::string>& texts) const {
+  if (texts.empty()) return Mat(0, embed_dim());
+  return clip->embed_texts(tokenize(texts));
+}
+
+Mat embed_texts_chunked(const ServingModel& m, const std::vector<std::string>& texts) {
+  Mat out(static_cast<Eigen::Index>(texts.size()), m.embed_dim());
+  for (std::size_t i = 0; i < texts.size(); i += 64) {
+    const std::size_t n = std::min<std::size_t>(64, texts.size() - i);
+    std::vector<std::string> chunk(texts.begin() + static_cast<std::ptrdiff_t>(i),
+                                   texts.begin() + static_cast<std::ptrdiff_t>(i + n));
+    out.middleRows(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(n)) = m.embed_texts(chunk);
+  }
+  return out;
+}
+
+PlanOutput ServingModel::plan(const PlanInput& in, const BankIndex* b) const {
+  if (!b) b = bank.get();
+  PlanOutput out;
+  auto t0 = std::chrono::steady_clock::now();
+  out.image_embedding = embed_image(*in.image);
+  out.t_image_encoder = ms_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  std::string caption;
+  if (b) {
+    auto hits = b->top_k(out.image_embedding, 1);
+    if (!hits.empty()) {
+      out.bank_index = hits[0].index;
+      out.similarity = hits[0].similarity;
+      caption = b->entry(static_cast<std::size_t>(hits[0].index)).text;
+    }
+  }
+  out.t_retrieve = ms_since(t0);
+#if OLIVIA_HAVE_PIPELINE
+  if (planner && planner->pipeline) {
+    const auto& p = *planner->pipeline;
+    t0 = std::chrono::steady_clock::now();
+    model::TextBank one(embed_dim());
+    if (out.bank_index >= 0) one.add(caption, b->rows().row(out.bank_index));
+    model::PlanRequest req;
+    req.image = in.image;
+    req.lidar = in.lidar;
+    req.goal = in.goal;
+    req.bank = &one;
+    auto r = p.plan(req);
+    for (const auto& t : r.trajectories) {
+      PlanOutput::Trajectory tr;
+      for (const auto& pose : t.poses) tr.poses.push_back({pose[0], pose[1], pose[2]});
+      tr.score = t.probability;
+      out.trajectories.push_back(std::move(tr));
+    }
+    out.selected = r.selected;
+    out.v = r.command.v;
+    out.omega = r.command.omega;
+    out.t_tpn = r.timings.tpn;
+    out.t_tsm = r.timings.tsm;
+    out.planner = "pipeline";
+    return out;
+  }
+#endif
+  t0 = std::chrono::steady_clock::now();
+  geometric_plan(in, caption, out);
+  out.t_tpn = ms_since(t0);
+  return out;
+}
+
+std::shared_ptr<const ServingModel> ServingModel::with_bank(std::shared_ptr<const BankIndex> b) const {
+  auto m = std::make_shared<ServingModel>(*this);
+  m->bank = std::move(b);
+  return m;
+}
+
+std::vector<std::string> read_seed_captions(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw Error(ErrorKind::kNotFound, "seed captions: cannot read " + file.string());
+  std::vector<std::string> out;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    if (line[0] == '{') {
+      auto j = nlohmann::json::parse(line, nullptr, false);
+      if (!j.is_object()) continue;
+      if (j.contains("split") && j["split"].is_string() && j["split"] != "train") continue;
+      for (const char* key : {"caption", "long", "caption_long"}) {
+        if (j.contains(key) && j[key].is_string() && !j[key].get<std::string>().empty()) {
+          out.push_back(j[key].get<std::string>());
+          break;
+        }
+      }
+    } else {
+      out.push_back(line);
+    }
+  }
+  return out;
+}
+
+std::vector<std::string> random_subset(std::vector<std::string> captions, std::size_t n, std::uint64_t seed) {
+  std::sort(captions.begin(), captions.end());
+  captions.erase(std::unique(captions.begin(), captions.end()), captions.end());
+  std::mt19937_64 rng(seed);
+  std::shuffle(captions.begin(), captions.end(), rng);
+  if (captions.size() > n) captions.resize(n);
+  return captions;
+}
+
+std::shared_ptr<const ServingModel> load_serving_model(const fs::path& dir, const std::string& version) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    throw Error(ErrorKind::kNotFound, "model directory " + dir.string() + " does not exist");
+  }
+  for (const char* f : {"config.json", "model.safetensors"}) {
+    if (!fs::is_regular_file(dir / f, ec)) {
+      throw Error(ErrorKind::kNotFound, "model directory " + dir.string() + " has no " + f);
+    }
+  }
+  auto m = std::make_shared<ServingModel>();
+  m->version = version;
+  m->dir = dir;
+  auto read_json = [&](const char* name, bool required) {
+    std::ifstream in(dir / name);
+    if (!in) {
+      if (required) throw Error(ErrorKind::kNotFound, dir.string() + "/" + name + " is unreadable");
+      return nlohmann::json::object();
+    }
+    auto j = nlohmann::json::parse(in, nullptr, false);
+    if (j.is_discarded()) throw Error(ErrorKind::kCorrupt, dir.string() + "/" + name + " is not valid JSON");
+    return j;
+  };
+  m->config = read_json("config.json", true);
+  m->card = read_json("card.json", false);
+  m->clip = model::ClipModel::load(dir);
+  if (fs::is_regular_file(dir / "merges.txt", ec)) {
+    m->tokenizer = std::make_shared<model::Tokenizer>(model::Tokenizer::from_file(dir / "merges.txt"));
+  } else {
+    m->tokenizer = std::make_shared<model::Tokenizer>(std::vector<model::BpeMerge>{});
+  }
+  if (m->tokenizer->vocab_size() > static_cast<std::size_t>(m->clip->config().vocab_size)) {
+    throw Error(ErrorKind::kCorrupt, dir.string() + "/merges.txt has more tokens than the model's vocabulary");
+  }
+  m->context_length = m->clip->config().context_length;
+  if (m->config.contains("tokenizer") && m->config["tokenizer"].is_object()) {
+    m->context_length = std::min(m->context_length, m->config["tokenizer"].value("context_length", m->context_length));
+  }
+  m->preprocess.image_size = m->clip->config().image_resolution;
+  m->preprocess.filter = model::ResizeFilter::kOpenCvBicubic;  // faster; the pipeline's own config wins below
+  if (fs::is_regular_file(dir / "bank.jsonl", ec)) m->seed_captions = read_seed_captions(dir / "bank.jsonl");
+#if OLIVIA_HAVE_PIPELINE
+  if (m->config.contains("tpn") && m->config.contains("tsm")) {
+    auto planner = std::make_shared<Planner>();
+    planner->pipeline = model::Pipeline::load(dir);
+    m->preprocess = planner->pipeline->preprocess_config();
+    m->planner = planner;
+  }
+#endif
+  m->bank = std::make_shared<BankIndex>(version, std::vector<BankIndex::Entry>{}, Mat(0, m->embed_dim()));
+  return m;
+}
+
+}  // namespace olivia::server

@@ -1,0 +1,241 @@
+#include "inputs.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "olivia/server/auth.hpp"
+
+namespace olivia::server {
+
+nlohmann::json json_body(const Request& req) {
+  const std::string ct = req.header("content-type");
+  const std::string base = ct.substr(0, ct.find(';'));
+  if (!base.empty() && base != "application/json" && base != "application/x-www-form-urlencoded" &&
+      base != "text/plain") {
+    throw HttpError(ErrorKind::kUnsupported, "body: expected application/json, got " + base);
+  }
+  if (req.body.empty()) bad_request("body: empty; expected a JSON object");
+  auto j = nlohmann::json::parse(req.body, nullptr, false);
+  if (j.is_discarded()) bad_request("body: malformed JSON");
+  if (!j.is_object()) bad_request("body: expected a JSON object");
+  return j;
+}
+
+const nlohmann::json* field(const nlohmann::json& obj, const char* key) {
+  auto it = obj.find(key);
+  if (it == obj.end() || it->is_null()) return nullptr;
+  return &*it;
+}
+
+std::string str_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                      std::size_t max_len, const std::string& fallback) {
+  const auto* v = field(obj, key);
+  if (!v) {
+    if (required) bad_request(name + ": missing (a string)");
+    return fallback;
+  }
+  if (!v->is_string()) bad_request(name + ": expected a string, got " + std::string(v->type_name()));
+  const auto& s = v->get_ref<const std::string&>();
+  if (s.size() > max_len) bad_request(name + ": longer than " + std::to_string(max_len) + " bytes");
+  return s;
+}
+
+double num_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                 double fallback) {
+  const auto* v = field(obj, key);
+  if (!v) {
+    if (required) bad_request(name + ": missing (a number)");
+    return fallback;
+  }
+  if (!v->is_number()) bad_request(name + ": expected a number, got " + std::string(v->type_name()));
+  const double d = v->get<double>();
+  if (!std::isfinite(d)) bad_request(name + ": expected a finite number");
+  return d;
+}
+
+std::int64_t int_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                       std::int64_t lo, std::int64_t hi, std::int64_t fallback) {
+  const auto* v = field(obj, key);
+  if (!v) {
+    if (required) bad_request(name + ": missing (an integer)");
+    return fallback;
+  }
+  if (!v->is_number_integer()) bad_request(name + ": expected an integer, got " + std::string(v->type_name()));
+  const auto n = v->get<std::int64_t>();
+  if (n < lo || n > hi) {
+    bad_request(name + ": " + std::to_string(n) + " is outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+  return n;
+}
+
+bool bool_field(const nlohmann::json& obj, const char* key, const std::string& name, bool fallback) {
+  const auto* v = field(obj, key);
+  if (!v) return fallback;
+  if (!v->is_boolean()) bad_request(name + ": expected true or false, got " + std::string(v->type_name()));
+  return v->get<bool>();
+}
+
+namespace {
+int b64_value(unsigned char c) {
+  if (c >= 'A' && c <= 'Z') return c - 'A';
+  if (c >= 'a' && c <= 'z') return c - 'a' + 26;
+  if (c >= '0' && c <= '9') return c - '0' + 52;
+  if (c == '+' || c == '-') return 62;
+  if (c == '/' || c == '_') return 63;
+  return -1;
+}
+}  // namespace
+
+std::string base64_decode(const std::string& in, const std::string& name) {
+  std::size_t start = 0;
+  // Tolerate a data URL prefix ("data:image/png;base64,").
+  if (in.rfind("data:", 0) == 0) {
+    auto comma = in.find(',');
+    if (comma == std::string::npos) bad_request(name + ": a data URL without ','");
+    start = comma + 1;
+  }
+  std::string out;
+  out.reserve(in.size() * 3 / 4);
+  std::uint32_t acc = 0;
+  int bits = 0;
+  std::size_t pad = 0;
+  for (std::size_t i = start; i < in.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(in[i]);
+    if (c == '=') {
+      ++pad;
+      continue;
+    }
+    if (c == '\n' || c == '\r' || c == ' ' || c == '\t') continue;
+    const int v = b64_value(c);
+    if (v < 0 || pad > 0) bad_request(name + ": not valid base64 (bad character at offset " + std::to_string(i) + ")");
+    acc = (acc << 6) | static_cast<std::uint32_t>(v);
+    bits += 6;
+    if (bits >= 8) {
+      bits -= 8;
+      out.push_back(static_cast<char>((acc >> bits) & 0xff));
+    }
+  }
+  if (bits >= 6 || pad > 2) bad_request(name + ": not valid base64 (truncated)");
+  return out;
+}
+
+std::string base64_encode(const std::string& in) {
+  static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((in.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const std::uint32_t n = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8) |
+                            static_cast<unsigned char>(in[i + 2]);
+    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], tbl[(n >> 6) & 63], tbl[n & 63]};
+  }
+  if (i + 1 == in.size()) {
+    const std::uint32_t n = static_cast<unsigned char>(in[i]) << 16;
+    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], '=', '='};
+  } else if (i + 2 == in.size()) {
+    const std::uint32_t n = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8);
+    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], tbl[(n >> 6) & 63], '='};
+  }
+  return out;
+}
+
+namespace {
+std::int64_t parse_int(const std::string& s, const std::string& name) {
+  if (s.empty() || s.size() > 18) bad_request(name + ": expected an integer");
+  std::int64_t v = 0;
+  for (char ch : s) {
+    if (ch < '0' || ch > '9') bad_request(name + ": expected a non-negative integer, got '" + s.substr(0, 40) + "'");
+    v = v * 10 + (ch - '0');
+  }
+  return v;
+}
+}  // namespace
+
+store::Page page_from(const Request& req, int max_limit) {
+  store::Page p;
+  p.limit = std::min(100, max_limit);
+  if (auto l = req.query_param("limit")) {
+    auto v = parse_int(*l, "limit");
+    if (v < 1) bad_request("limit: must be at least 1");
+    p.limit = static_cast<int>(std::min<std::int64_t>(v, max_limit));
+  }
+  if (auto c = req.query_param("cursor"); c && !c->empty()) p.cursor = parse_int(*c, "cursor");
+  return p;
+}
+
+std::int64_t id_param(const Request& req, const char* name) {
+  auto it = req.path_params.find(name);
+  if (it == req.path_params.end()) bad_request(std::string(name) + ": missing");
+  const auto& s = it->second;
+  bool digits = !s.empty() && s.size() <= 18;
+  for (char ch : s) digits = digits && ch >= '0' && ch <= '9';
+  if (!digits) throw HttpError(ErrorKind::kNotFound, std::string(name) + ": '" + s.substr(0, 40) + "' is not a known id");
+  return std::stoll(s);
+}
+
+model::ImageLimits image_limits(const ServerConfig& c) {
+  model::ImageLimits l;
+  l.max_bytes = static_cast<std::size_t>(c.max_body_bytes);
+  l.max_pixels = static_cast<std::uint64_t>(c.max_image_pixels);
+  return l;
+}
+
+ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c) {
+  if (bytes.empty()) bad_request(name + ": empty image");
+  ImageUpload u;
+  const auto* data = reinterpret_cast<const std::uint8_t*>(bytes.data());
+  u.rgb = with_field(name, [&] { return model::decode_image(data, bytes.size(), image_limits(c)); });
+  const auto info = model::probe_image(data, bytes.size(), image_limits(c));
+  u.mime = info.format == model::ImageFormat::kPng ? "image/png" : "image/jpeg";
+  u.sha256 = sha256_hex(bytes);
+  u.bytes = std::move(bytes);
+  return u;
+}
+
+namespace {
+model::LidarDecodeOptions lidar_options(const std::string& name, const ServerConfig& c) {
+  model::LidarDecodeOptions o;
+  o.max_points = static_cast<std::size_t>(c.max_lidar_points);
+  o.field = name;
+  return o;
+}
+model::LidarFormat format_from_name(const std::string& f, const std::string& name) {
+  if (f == "xyz_f32" || f == "xyz" || f == "f32") return model::LidarFormat::kXyzF32;
+  if (f == "pcd") return model::LidarFormat::kPcd;
+  if (f == "json") return model::LidarFormat::kJson;
+  if (f.empty() || f == "auto") return model::LidarFormat::kAuto;
+  bad_request(name + ".format: '" + f.substr(0, 40) + "' is not xyz_f32, pcd or json");
+}
+}  // namespace
+
+model::PointCloud lidar_from_json(const nlohmann::json& v, const std::string& name, const ServerConfig& c) {
+  const auto opts = lidar_options(name, c);
+  if (v.is_array()) return with_field(name, [&] { return model::decode_json_points(v, opts); });
+  if (!v.is_object()) bad_request(name + ": expected an object {format, data} or {points}");
+  if (const auto* pts = field(v, "points")) {
+    if (!pts->is_array()) bad_request(name + ".points: expected an array of [x, y, z]");
+    auto o = opts;
+    o.field = name + ".points";
+    return with_field(name, [&] { return model::decode_json_points(*pts, o); });
+  }
+  const auto fmt = format_from_name(str_field(v, "format", name + ".format", false, 32), name);
+  const auto data = base64_decode(str_field(v, "data", name + ".data", true, std::string::npos), name + ".data");
+  if (fmt == model::LidarFormat::kXyzF32 && data.size() % 12 != 0) {
+    bad_request(name + ".data: expected float32 xyz triples, got " + std::to_string(data.size()) +
+                " bytes (not a multiple of 12)");
+  }
+  return with_field(name, [&] { return model::decode_lidar(data, fmt, opts); });
+}
+
+model::PointCloud lidar_from_part(const FormPart& p, const std::string& format, const ServerConfig& c) {
+  auto fmt = format_from_name(format, "lidar");
+  if (fmt == model::LidarFormat::kAuto) fmt = model::lidar_format_from_content_type(p.content_type);
+  if (fmt == model::LidarFormat::kXyzF32 && p.content.size() % 12 != 0) {
+    bad_request("lidar: expected float32 xyz triples, got " + std::to_string(p.content.size()) +
+                " bytes (not a multiple of 12)");
+  }
+  const auto opts = lidar_options("lidar", c);
+  return with_field("lidar", [&] { return model::decode_lidar(p.content, fmt, opts); });
+}
+
+}  // namespace olivia::server

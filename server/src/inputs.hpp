@@ -1,0 +1,67 @@
+// Request parsing for the handlers: JSON bodies, typed fields, base64, paging, ids,
+// images and LiDAR from JSON or multipart. Every failure throws HttpError with a
+// message that starts with the field's name ("goal.x: expected a finite number").
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "olivia/model/lidar_io.hpp"
+#include "olivia/model/preprocess.hpp"
+#include "olivia/server/config.hpp"
+#include "olivia/server/http_types.hpp"
+#include "olivia/store/records.hpp"
+
+namespace olivia::server {
+
+// The body as a JSON object. Accepts application/json, a missing content type and
+// application/x-www-form-urlencoded (curl -d); others get 415.
+nlohmann::json json_body(const Request& req);
+
+const nlohmann::json* field(const nlohmann::json& obj, const char* key);  // nullptr when absent or null
+std::string str_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                      std::size_t max_len = 1 << 20, const std::string& fallback = "");
+double num_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                 double fallback = 0);
+std::int64_t int_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,
+                       std::int64_t lo, std::int64_t hi, std::int64_t fallback = 0);
+bool bool_field(const nlohmann::json& obj, const char* key, const std::string& name, bool fallback);
+
+std::string base64_decode(const std::string& in, const std::string& name);
+std::string base64_encode(const std::string& in);
+
+store::Page page_from(const Request& req, int max_limit);
+std::int64_t id_param(const Request& req, const char* name = "id");
+
+// A decoded image upload.
+struct ImageUpload {
+  std::string bytes, sha256, mime;
+  model::RgbImage rgb;
+};
+model::ImageLimits image_limits(const ServerConfig& c);
+ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c);
+
+// LiDAR from a JSON value: {"format": "xyz_f32"|"pcd"|"json", "data": base64} or
+// {"points": [[x,y,z], ...]} or a bare array of points.
+model::PointCloud lidar_from_json(const nlohmann::json& v, const std::string& name, const ServerConfig& c);
+// LiDAR from a multipart part (format from "lidar_format" part, else its content type, else sniffed).
+model::PointCloud lidar_from_part(const FormPart& p, const std::string& format, const ServerConfig& c);
+
+// Runs fn, turning model/store errors into HttpErrors prefixed with the field name.
+template <class F>
+auto with_field(const std::string& name, F&& fn) -> decltype(fn()) {
+  try {
+    return fn();
+  } catch (const HttpError&) {
+    throw;
+  } catch (const Error& e) {
+    ErrorKind k = e.kind();
+    if (k == ErrorKind::kCorrupt || k == ErrorKind::kIo || k == ErrorKind::kInternal) k = ErrorKind::kInvalidArgument;
+    std::string msg = e.what();
+    if (msg.rfind(name, 0) != 0) msg = name + ": " + msg;
+    throw HttpError(k, msg);
+  }
+}
+
+}  // namespace olivia::server

@@ -1,0 +1,131 @@
+// Model versions (robot reads, operator activates), API tokens (admin), audit log.
+#include "inputs.hpp"
+#include "routes.hpp"
+
+namespace olivia::server {
+
+namespace {
+
+std::string version_param(const Request& req) {
+  const auto& v = req.path_params.at("version");
+  bool ok = !v.empty() && v.size() <= 64 && v[0] != '.';
+  for (char ch : v) ok = ok && (std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_' || ch == '.');
+  if (!ok) throw HttpError(ErrorKind::kNotFound, "version: '" + v.substr(0, 64) + "' is not a model version");
+  return v;
+}
+
+nlohmann::json model_json(const store::ModelRecord& m, const std::string& serving) {
+  auto j = m.to_json();
+  j["serving"] = m.version == serving;
+  return j;
+}
+
+Response list_models(App& app, Request&) {
+  const auto m = app.model().get();
+  const std::string serving = m ? m->version : "";
+  auto items = app.db().read([](store::Connection& c) { return store::list_models(c); });
+  nlohmann::json arr = nlohmann::json::array();
+  for (const auto& r : items) arr.push_back(model_json(r, serving));
+  return Response::json({{"models", arr}, {"next_cursor", nullptr}, {"serving", m ? nlohmann::json(serving) : nlohmann::json()}});
+}
+
+Response get_model(App& app, Request& req) {
+  const auto v = version_param(req);
+  auto rec = app.db().read([&](store::Connection& c) { return store::get_model(c, v); });
+  if (!rec) throw HttpError(ErrorKind::kNotFound, "model version '" + v + "' does not exist");
+  const auto m = app.model().get();
+  auto j = model_json(*rec, m ? m->version : "");
+  if (m && m->version == v) {
+    j["bank_size"] = m->bank->size();
+    j["planner"] = m->has_pipeline() ? "pipeline" : "geometric";
+  }
+  return Response::json(j);
+}
+
+Response activate(App& app, Request& req) {
+  const auto v = version_param(req);
+  const auto before = app.model().get();
+  auto m = app.activate_version(v, req.actor);
+  return Response::json({{"version", m->version}, {"active", true},
+                         {"previous", before ? nlohmann::json(before->version) : nlohmann::json()},
+                         {"bank_size", m->bank->size()}});
+}
+
+Response list_tokens(App& app, Request&) {
+  nlohmann::json arr = nlohmann::json::array();
+  app.db().read([&](store::Connection& c) {
+    auto st = c.prepare("SELECT id, name, role, created_at, revoked_at FROM tokens ORDER BY id");
+    while (st.step()) {
+      arr.push_back({{"id", st.col_int(0)}, {"name", st.col_text(1)}, {"role", st.col_text(2)},
+                     {"created_at", st.col_text(3)},
+                     {"revoked_at", st.col_is_null(4) ? nlohmann::json() : nlohmann::json(st.col_text(4))}});
+    }
+  });
+  return Response::json({{"tokens", arr}, {"next_cursor", nullptr}});
+}
+
+Response create_token(App& app, Request& req) {
+  const auto j = json_body(req);
+  const auto role_s = str_field(j, "role", "role", true, 16);
+  const auto role = role_from_name(role_s);
+  if (!role) bad_request("role: expected robot, operator or admin");
+  const auto name = str_field(j, "name", "name", true, 64);
+  for (char ch : name) {
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_' || ch == '.' || ch == '@')) {
+      bad_request("name: letters, digits and - _ . @ only");
+    }
+  }
+  const auto token = with_field("name", [&] { return TokenAuth::create(app.db(), *role, name); });
+  app.db().write([&](store::Connection& c) {
+    store::audit(c, req.actor, "token.create", "token:" + name, {{"role", role_s}, {"via", "api"}});
+  });
+  app.auth().reload();
+  return Response::json({{"name", name}, {"role", role_s}, {"token", token},
+                         {"note", "shown once; only its sha256 is stored"}}, 201);
+}
+
+Response revoke_token(App& app, Request& req) {
+  const auto& name = req.path_params.at("name");
+  if (!TokenAuth::revoke(app.db(), name)) throw HttpError(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
+  app.db().write([&](store::Connection& c) { store::audit(c, req.actor, "token.revoke", "token:" + name, {{"via", "api"}}); });
+  app.auth().reload();
+  return Response::json({{"revoked", name}});
+}
+
+Response list_audit(App& app, Request& req) {
+  const auto p = page_from(req, app.config().max_list_limit);
+  auto items = app.db().read([&](store::Connection& c) { return store::list_audit(c, p); });
+  nlohmann::json arr = nlohmann::json::array();
+  for (const auto& e : items) {
+    arr.push_back({{"id", e.id}, {"at", e.at}, {"actor", e.actor}, {"action", e.action}, {"subject", e.subject},
+                   {"detail", e.detail}});
+  }
+  nlohmann::json next;
+  if (static_cast<int>(items.size()) == p.limit && !items.empty()) next = std::to_string(items.back().id);
+  return Response::json({{"entries", arr}, {"next_cursor", next}});
+}
+
+}  // namespace
+
+void register_admin_routes(App& app) {
+  App* a = &app;
+  auto add = [&](const char* method, const char* path, Role role, const char* name, Response (*fn)(App&, Request&)) {
+    app.add_route({method, path, role, name, [a, fn](Request& r) { return fn(*a, r); }});
+  };
+  add("GET", "/v1/models", Role::kRobot, "models_list", list_models);
+  add("GET", "/v1/models/{version}", Role::kRobot, "model_get", get_model);
+  add("POST", "/v1/models/{version}/activate", Role::kOperator, "model_activate", activate);
+  add("GET", "/v1/tokens", Role::kAdmin, "tokens_list", list_tokens);
+  add("POST", "/v1/tokens", Role::kAdmin, "tokens_create", create_token);
+  add("DELETE", "/v1/tokens/{name}", Role::kAdmin, "token_revoke", revoke_token);
+  add("GET", "/v1/audit", Role::kOperator, "audit_list", list_audit);
+}
+
+void App::register_feature_routes() {
+  register_plan_routes(*this);
+  register_curation_routes(*this);
+  register_job_routes(*this);
+  register_admin_routes(*this);
+}
+
+}  // namespace olivia::server

@@ -1,0 +1,287 @@
+// POST /v1/plan, /v1/retrieve, /v1/embed/image, /v1/embed/text (robot role).
+#include <chrono>
+#include <random>
+
+#include "inputs.hpp"
+#include "routes.hpp"
+
+namespace olivia::server {
+
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::array<float, 3> goal_from_json(const nlohmann::json& g) {
+  if (g.is_array()) {
+    if (g.size() < 2 || g.size() > 3) bad_request("goal: expected [x, y] or [x, y, phi]");
+    std::array<float, 3> out{0, 0, 0};
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      if (!g[i].is_number()) bad_request("goal[" + std::to_string(i) + "]: expected a number");
+      const double d = g[i].get<double>();
+      if (!std::isfinite(d) || std::abs(d) > 1e4) bad_request("goal[" + std::to_string(i) + "]: expected a finite number");
+      out[i] = static_cast<float>(d);
+    }
+    return out;
+  }
+  if (!g.is_object()) bad_request("goal: expected an object {x, y, phi}");
+  std::array<float, 3> out{};
+  const char* keys[3] = {"x", "y", "phi"};
+  for (int i = 0; i < 3; ++i) {
+    const double d = num_field(g, keys[i], std::string("goal.") + keys[i], i < 2, 0.0);
+    if (std::abs(d) > 1e4) bad_request(std::string("goal.") + keys[i] + ": out of range (|value| <= 10000)");
+    out[static_cast<std::size_t>(i)] = static_cast<float>(d);
+  }
+  return out;
+}
+
+// A plan request's inputs, from JSON or multipart.
+struct PlanBody {
+  ImageUpload image;
+  model::PointCloud lidar;
+  std::array<float, 3> goal{};
+  std::optional<std::string> robot_id;
+  bool store = true;
+};
+
+std::string part_text(const Request& req, const char* name) {
+  const auto* p = req.part(name);
+  return p ? p->content : std::string();
+}
+
+PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
+  PlanBody b;
+  if (req.is_multipart()) {
+    const auto* img = req.part("image");
+    if (!img) bad_request("image: missing (a multipart part named 'image')");
+    b.image = decode_image_upload(img->content, "image", cfg);
+    if (const auto* l = req.part("lidar")) b.lidar = lidar_from_part(*l, part_text(req, "lidar_format"), cfg);
+    const auto goal = part_text(req, "goal");
+    if (goal.empty()) bad_request("goal: missing (a part named 'goal' holding {\"x\", \"y\", \"phi\"})");
+    auto gj = nlohmann::json::parse(goal, nullptr, false);
+    if (gj.is_discarded()) bad_request("goal: malformed JSON");
+    b.goal = goal_from_json(gj);
+    if (const auto* r = req.part("robot_id")) b.robot_id = r->content.substr(0, 128);
+    const auto st = part_text(req, "store");
+    b.store = !(st == "false" || st == "0");
+    return b;
+  }
+  const auto j = json_body(req);
+  b.image = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
+                                "image", cfg);
+  if (const auto* l = field(j, "lidar")) b.lidar = lidar_from_json(*l, "lidar", cfg);
+  const auto* g = field(j, "goal");
+  if (!g) bad_request("goal: missing (an object {x, y, phi})");
+  b.goal = goal_from_json(*g);
+  if (field(j, "robot_id")) b.robot_id = str_field(j, "robot_id", "robot_id", false, 128);
+  b.store = bool_field(j, "store", "store", true);
+  return b;
+}
+
+nlohmann::json vec_json(const model::RowVec& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < v.cols(); ++i) a.push_back(v(i));
+  return a;
+}
+
+Response plan(App& app, Request& req) {
+  const auto t_start = std::chrono::steady_clock::now();
+  auto ticket = app.plan_gate().try_enter(std::chrono::milliseconds(2000));
+  if (!ticket) {
+    return error_response(429, "overloaded",
+                          "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
+                              "); retry shortly");
+  }
+  const auto m = app.serving();
+  auto t0 = std::chrono::steady_clock::now();
+  PlanBody b = parse_plan(req, app.config());
+  const double t_decode = ms_since(t0);
+  PlanInput in;
+  in.image = &b.image.rgb;
+  in.lidar = &b.lidar;
+  in.goal = b.goal;
+  const auto out = with_field("image", [&] { return m->plan(in); });
+
+  // The LLU buffer: sampled here, stored on the buffer's own thread.
+  std::string buffered = "off";
+  if (b.store) {
+    thread_local std::mt19937_64 rng{std::random_device{}()};
+    if (std::uniform_real_distribution<double>(0, 1)(rng) >= app.config().llu_sample) {
+      app.buffer().count_sampled_out();
+      buffered = "sampled_out";
+    } else {
+      BufferedFrame f;
+      f.sha256 = b.image.sha256;
+      f.mime = b.image.mime;
+      f.width = b.image.rgb.width;
+      f.height = b.image.rgb.height;
+      f.robot_id = b.robot_id;
+      f.embedding.assign(out.image_embedding.data(), out.image_embedding.data() + out.image_embedding.size());
+      f.bytes = std::move(b.image.bytes);
+      buffered = app.buffer().offer(std::move(f)) ? "queued" : "queue_full";
+    }
+  }
+  nlohmann::json trajs = nlohmann::json::array();
+  for (const auto& t : out.trajectories) {
+    nlohmann::json poses = nlohmann::json::array();
+    for (const auto& p : t.poses) poses.push_back({p[0], p[1], p[2]});
+    trajs.push_back({{"poses", poses}, {"score", t.score}});
+  }
+  nlohmann::json context = nullptr;
+  if (out.bank_index >= 0) {
+    const auto& e = m->bank->entry(static_cast<std::size_t>(out.bank_index));
+    context = {{"caption_id", e.caption_id ? nlohmann::json(*e.caption_id) : nlohmann::json()},
+               {"bank_entry_id", e.entry_id},
+               {"caption", e.text},
+               {"similarity", out.similarity}};
+  }
+  const double total = ms_since(t_start);
+  auto& mx = app.metrics();
+  mx.observe_stage("decode", t_decode);
+  mx.observe_stage("image_encoder", out.t_image_encoder);
+  mx.observe_stage("retrieve", out.t_retrieve);
+  mx.observe_stage("tpn", out.t_tpn);
+  mx.observe_stage("tsm", out.t_tsm);
+  mx.observe_stage("total", total);
+  return Response::json({{"model_version", m->version},
+                         {"planner", out.planner},
+                         {"trajectories", trajs},
+                         {"selected", out.selected},
+                         {"control", {{"v", out.v}, {"omega", out.omega}}},
+                         {"context", context},
+                         {"image_id", nullptr},
+                         {"image_sha256", b.image.sha256},
+                         {"buffer", buffered},
+                         {"lidar_points", b.lidar.size()},
+                         {"timing_ms",
+                          {{"decode", t_decode},
+                           {"image_encoder", out.t_image_encoder},
+                           {"retrieve", out.t_retrieve},
+                           {"tpn", out.t_tpn},
+                           {"tsm", out.t_tsm},
+                           {"total", total}}}});
+}
+
+Response retrieve(App& app, Request& req) {
+  const auto m = app.serving();
+  ImageUpload img;
+  std::int64_t k = 5;
+  if (req.is_multipart()) {
+    const auto* p = req.part("image");
+    if (!p) bad_request("image: missing (a multipart part named 'image')");
+    img = decode_image_upload(p->content, "image", app.config());
+    if (const auto* kp = req.part("k")) {
+      nlohmann::json kj = nlohmann::json::parse(kp->content, nullptr, false);
+      k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, app.config().max_k);
+    }
+  } else {
+    const auto j = json_body(req);
+    img = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
+                              "image", app.config());
+    k = int_field(j, "k", "k", false, 1, app.config().max_k, 5);
+  }
+  const auto q = with_field("image", [&] { return m->embed_image(img.rgb); });
+  nlohmann::json results = nlohmann::json::array();
+  for (const auto& h : m->bank->top_k(q, static_cast<int>(k))) {
+    const auto& e = m->bank->entry(static_cast<std::size_t>(h.index));
+    results.push_back({{"caption_id", e.caption_id ? nlohmann::json(*e.caption_id) : nlohmann::json()},
+                       {"bank_entry_id", e.entry_id},
+                       {"caption", e.text},
+                       {"similarity", h.similarity}});
+  }
+  return Response::json({{"model_version", m->version}, {"bank_size", m->bank->size()}, {"results", results}});
+}
+
+Response embed_image(App& app, Request& req) {
+  const auto m = app.serving();
+  std::vector<std::string> blobs;
+  if (req.is_multipart()) {
+    for (const auto& p : req.parts) {
+      if (p.name == "images" || p.name == "image" || p.name.rfind("images[", 0) == 0) blobs.push_back(p.content);
+    }
+  } else {
+    const auto j = json_body(req);
+    const auto* arr = field(j, "images");
+    if (!arr) bad_request("images: missing (an array of base64 images)");
+    if (!arr->is_array()) bad_request("images: expected an array of base64 strings");
+    if (arr->size() > static_cast<std::size_t>(app.config().max_batch)) {
+      throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
+    }
+    for (std::size_t i = 0; i < arr->size(); ++i) {
+      const auto name = "images[" + std::to_string(i) + "]";
+      if (!(*arr)[i].is_string()) bad_request(name + ": expected a base64 string");
+      blobs.push_back(base64_decode((*arr)[i].get<std::string>(), name));
+    }
+  }
+  if (blobs.empty()) bad_request("images: at least one image is needed");
+  if (blobs.size() > static_cast<std::size_t>(app.config().max_batch)) {
+    throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
+  }
+  nlohmann::json out = nlohmann::json::array();
+  for (std::size_t i = 0; i < blobs.size(); ++i) {
+    const auto name = "images[" + std::to_string(i) + "]";
+    auto img = decode_image_upload(std::move(blobs[i]), name, app.config());
+    out.push_back(vec_json(with_field(name, [&] { return m->embed_image(img.rgb); })));
+  }
+  return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});
+}
+
+Response embed_text(App& app, Request& req) {
+  const auto m = app.serving();
+  const auto j = json_body(req);
+  const auto max_batch = static_cast<std::size_t>(app.config().max_batch);
+  model::Mat e;
+  if (const auto* texts = field(j, "texts")) {
+    if (!texts->is_array()) bad_request("texts: expected an array of strings");
+    if (texts->empty()) bad_request("texts: at least one text is needed");
+    if (texts->size() > max_batch) throw HttpError(ErrorKind::kTooLarge, "texts: more than --max-batch " + std::to_string(max_batch));
+    std::vector<std::string> v;
+    for (std::size_t i = 0; i < texts->size(); ++i) {
+      if (!(*texts)[i].is_string()) bad_request("texts[" + std::to_string(i) + "]: expected a string");
+      const auto& s = (*texts)[i].get_ref<const std::string&>();
+      if (s.size() > 65536) bad_request("texts[" + std::to_string(i) + "]: longer than 65536 bytes");
+      v.push_back(s);
+    }
+    e = m->embed_texts(v);
+  } else if (const auto* rows = field(j, "token_ids")) {
+    if (!rows->is_array() || rows->empty()) bad_request("token_ids: expected a non-empty array of id arrays");
+    if (rows->size() > max_batch) throw HttpError(ErrorKind::kTooLarge, "token_ids: more than --max-batch " + std::to_string(max_batch));
+    const auto vocab = m->clip->config().vocab_size;
+    std::vector<std::vector<std::int32_t>> ids;
+    for (std::size_t r = 0; r < rows->size(); ++r) {
+      const auto name = "token_ids[" + std::to_string(r) + "]";
+      const auto& row = (*rows)[r];
+      if (!row.is_array() || row.empty()) bad_request(name + ": expected a non-empty array of integers");
+      if (row.size() > static_cast<std::size_t>(m->context_length)) {
+        bad_request(name + ": longer than the context length " + std::to_string(m->context_length));
+      }
+      std::vector<std::int32_t> one;
+      for (std::size_t i = 0; i < row.size(); ++i) {
+        if (!row[i].is_number_integer()) bad_request(name + "[" + std::to_string(i) + "]: expected an integer");
+        const auto v = row[i].get<std::int64_t>();
+        if (v < 0 || v >= vocab) bad_request(name + "[" + std::to_string(i) + "]: outside the vocabulary [0, " + std::to_string(vocab) + ")");
+        one.push_back(static_cast<std::int32_t>(v));
+      }
+      ids.push_back(std::move(one));
+    }
+    e = m->embed_token_ids(ids);
+  } else {
+    bad_request("texts: missing (give \"texts\" or \"token_ids\")");
+  }
+  nlohmann::json out = nlohmann::json::array();
+  for (Eigen::Index r = 0; r < e.rows(); ++r) out.push_back(vec_json(e.row(r)));
+  return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});
+}
+
+}  // namespace
+
+void register_plan_routes(App& app) {
+  App* a = &app;
+  app.add_route({"POST", "/v1/plan", Role::kRobot, "plan", [a](Request& r) { return plan(*a, r); }});
+  app.add_route({"POST", "/v1/retrieve", Role::kRobot, "retrieve", [a](Request& r) { return retrieve(*a, r); }});
+  app.add_route({"POST", "/v1/embed/image", Role::kRobot, "embed_image", [a](Request& r) { return embed_image(*a, r); }});
+  app.add_route({"POST", "/v1/embed/text", Role::kRobot, "embed_text", [a](Request& r) { return embed_text(*a, r); }});
+}
+
+}  // namespace olivia::server

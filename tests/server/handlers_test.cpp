@@ -1,0 +1,221 @@
+// The feature routes through App::handle, without sockets: plan, embed, retrieve,
+// curation, bank growth, activation (hot swap and rollback).
+#include <gtest/gtest.h>
+
+#include "daemon_helpers.hpp"
+
+namespace olivia::server {
+namespace {
+
+using olivia::test::body_json;
+using olivia::test::call;
+
+struct LocalApp {
+  olivia::test::TempDir dir{"olivia-handlers"};
+  std::unique_ptr<App> app;
+  explicit LocalApp(ServerConfig c = {}) {
+    olivia::test::write_lite_model(dir / "v0001", 7, {"a person walks on the left, keep right",
+                                                       "a group blocks the corridor, stop and wait",
+                                                       "an empty hallway, go straight"});
+    c.data_dir = (dir / "data").string();
+    c.model_dir = (dir / "v0001").string();
+    c.llu_dedup_cosine = 1.0;
+    app = std::make_unique<App>(c);
+    app->start_model_load();
+    app->wait_model_load();
+  }
+};
+
+TEST(Handlers, PlanAnswersTrajectoriesControlAndContext) {
+  LocalApp l;
+  auto r = call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(1).dump());
+  ASSERT_EQ(r.status, 200) << r.body;
+  auto j = body_json(r);
+  EXPECT_EQ(j["model_version"], "v0001");
+  ASSERT_EQ(j["trajectories"].size(), 5u);
+  EXPECT_EQ(j["trajectories"][0]["poses"].size(), 11u);
+  EXPECT_EQ(j["trajectories"][0]["poses"][0], nlohmann::json::array({0.0, 0.0, 0.0}));
+  EXPECT_GE(j["selected"].get<int>(), 0);
+  EXPECT_LT(j["selected"].get<int>(), 5);
+  EXPECT_TRUE(j["control"]["v"].is_number());
+  EXPECT_TRUE(j["context"]["caption"].is_string());
+  EXPECT_EQ(j["lidar_points"], 64);
+  EXPECT_EQ(j["buffer"], "queued");
+  for (const char* k : {"decode", "image_encoder", "retrieve", "tpn", "tsm", "total"}) {
+    EXPECT_TRUE(j["timing_ms"][k].is_number()) << k;
+  }
+  l.app->buffer().flush();
+  auto imgs = body_json(call(*l.app, "GET", "/v1/images?status=buffered"));
+  ASSERT_EQ(imgs["images"].size(), 1u);
+  EXPECT_EQ(imgs["images"][0]["sha256"], j["image_sha256"]);
+  EXPECT_EQ(imgs["images"][0]["origin"], "plan");
+  EXPECT_EQ(imgs["images"][0]["robot_id"], "jackal-3");
+}
+
+TEST(Handlers, PlanWithStoreFalseOrSampledOutLeavesTheBufferAlone) {
+  ServerConfig c;
+  c.llu_sample = 0.0;
+  LocalApp l(c);
+  auto r1 = call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(2, false).dump());
+  EXPECT_EQ(body_json(r1)["buffer"], "off");
+  auto r2 = call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(3, true).dump());
+  EXPECT_EQ(body_json(r2)["buffer"], "sampled_out");
+  l.app->buffer().flush();
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/images"))["images"].size(), 0u);
+}
+
+TEST(Handlers, NearDuplicateFramesAreDroppedByEmbeddingCosine) {
+  ServerConfig c;
+  LocalApp l(c);
+  // Same model, dedup at 0.5: the second, different frame is "near" the first for a
+  // random encoder only if cosine > 0.5; identical bytes always are.
+  auto body = olivia::test::plan_body(4).dump();
+  call(*l.app, "POST", "/v1/plan", body);
+  l.app->buffer().flush();
+  call(*l.app, "POST", "/v1/plan", body);
+  l.app->buffer().flush();
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/images"))["images"].size(), 1u);
+  EXPECT_GE(l.app->buffer().counts().duplicate, 1u);
+}
+
+TEST(Handlers, EmbeddingsAreNormalisedAndRetrieveRanksTheBank) {
+  LocalApp l;
+  auto r = call(*l.app, "POST", "/v1/embed/text", R"({"texts": ["keep right", "stop"]})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  auto j = body_json(r);
+  ASSERT_EQ(j["embeddings"].size(), 2u);
+  double n = 0;
+  for (auto& v : j["embeddings"][0]) n += v.get<double>() * v.get<double>();
+  EXPECT_NEAR(n, 1.0, 1e-4);
+  EXPECT_EQ(j["dim"], 128);
+  auto ids = call(*l.app, "POST", "/v1/embed/text", R"({"token_ids": [[49406, 320, 49407]]})");
+  EXPECT_EQ(ids.status, 400) << ids.body;  // outside the lite vocabulary (4096)
+  EXPECT_NE(body_json(ids)["error"]["message"].get<std::string>().find("token_ids[0][0]"), std::string::npos);
+  auto ok_ids = call(*l.app, "POST", "/v1/embed/text", R"({"token_ids": [[512, 100, 513]]})");
+  EXPECT_EQ(ok_ids.status, 200) << ok_ids.body;
+
+  nlohmann::json img = {{"images", {olivia::test::b64(olivia::test::synthetic_frame(9))}}};
+  auto e = call(*l.app, "POST", "/v1/embed/image", img.dump());
+  ASSERT_EQ(e.status, 200) << e.body;
+  EXPECT_EQ(body_json(e)["embeddings"][0].size(), 128u);
+
+  nlohmann::json q = {{"image", olivia::test::b64(olivia::test::synthetic_frame(9))}, {"k", 2}};
+  auto rr = call(*l.app, "POST", "/v1/retrieve", q.dump());
+  ASSERT_EQ(rr.status, 200) << rr.body;
+  auto res = body_json(rr)["results"];
+  ASSERT_EQ(res.size(), 2u);
+  EXPECT_GE(res[0]["similarity"].get<double>(), res[1]["similarity"].get<double>());
+  EXPECT_EQ(body_json(rr)["bank_size"], 3);
+}
+
+TEST(Handlers, AcceptedCaptionsGrowTheBankAndRejectedOnesLeaveIt) {
+  LocalApp l;
+  nlohmann::json up = {{"image", olivia::test::b64(olivia::test::synthetic_frame(11))}};
+  auto u = call(*l.app, "POST", "/v1/images", up.dump());
+  ASSERT_EQ(u.status, 201) << u.body;
+  const auto id = body_json(u)["images"][0]["id"].get<int>();
+  // The same bytes again: deduplicated.
+  auto again = call(*l.app, "POST", "/v1/images", up.dump());
+  EXPECT_EQ(again.status, 200);
+  EXPECT_EQ(body_json(again)["images"][0]["created"], false);
+
+  auto c = call(*l.app, "POST", "/v1/images/" + std::to_string(id) + "/captions",
+                R"({"long": "a child runs across, slow down", "short": "slow down", "source": "teacher:gpt-4o"})");
+  ASSERT_EQ(c.status, 201) << c.body;
+  auto cap = body_json(c);
+  EXPECT_EQ(cap["status"], "pending");
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/bank"))["size"], 3);
+  const auto cid = std::to_string(cap["id"].get<int>());
+  auto p = call(*l.app, "PATCH", "/v1/captions/" + cid, R"({"action": "accept"})");
+  ASSERT_EQ(p.status, 200) << p.body;
+  EXPECT_EQ(body_json(p)["revisions"].size(), 2u);
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/bank"))["size"], 4);
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/images/" + std::to_string(id)))["status"], "captioned");
+  call(*l.app, "PATCH", "/v1/captions/" + cid, R"({"status": "rejected"})");
+  EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/bank"))["size"], 3);
+  auto audit = body_json(call(*l.app, "GET", "/v1/audit"));
+  std::set<std::string> actions;
+  for (auto& e : audit["entries"]) actions.insert(e["action"]);
+  EXPECT_TRUE(actions.count("caption.accept"));
+  EXPECT_TRUE(actions.count("caption.reject"));
+  EXPECT_TRUE(actions.count("image.create"));
+}
+
+TEST(Handlers, ImportIsIdempotentWithPerLineResults) {
+  LocalApp l;
+  nlohmann::json up = {{"images", {olivia::test::b64(olivia::test::synthetic_frame(21)),
+                                   olivia::test::b64(olivia::test::synthetic_frame(22))}}};
+  auto u = body_json(call(*l.app, "POST", "/v1/images", up.dump()));
+  const std::string sha = u["images"][0]["sha256"];
+  const int id2 = u["images"][1]["id"];
+  std::string jsonl = nlohmann::json{{"image_sha256", sha}, {"long", "l1"}, {"short", "s1"}, {"source", "operator:alice"}}.dump() +
+                      "\n" + nlohmann::json{{"image_id", id2}, {"long", "l2"}, {"short", "s2"}}.dump() + "\n" +
+                      "{not json\n" + nlohmann::json{{"image_id", 999}, {"long", "x"}, {"short", "y"}}.dump() + "\n";
+  auto r = call(*l.app, "POST", "/v1/captions:import", jsonl, "", "application/x-ndjson");
+  ASSERT_EQ(r.status, 201) << r.body;
+  auto j = body_json(r);
+  EXPECT_EQ(j["created"], 2);
+  EXPECT_EQ(j["failed"], 2);
+  EXPECT_EQ(j["results"][2]["error"]["code"], 400);
+  EXPECT_EQ(j["results"][3]["error"]["code"], 404);
+  auto again = body_json(call(*l.app, "POST", "/v1/captions:import", jsonl, "", "application/x-ndjson"));
+  EXPECT_EQ(again["created"], 0);
+  EXPECT_EQ(again["ok"], 2);
+  auto exp = call(*l.app, "GET", "/v1/captions:export?status=accepted");
+  EXPECT_EQ(exp.content_type, "application/x-ndjson");
+  EXPECT_EQ(std::count(exp.body.begin(), exp.body.end(), '\n'), 2);
+  EXPECT_NE(exp.body.find(sha), std::string::npos);
+  EXPECT_NE(exp.body.find("operator:alice"), std::string::npos);
+}
+
+TEST(Handlers, ActivationSwapsAtomicallyAndRollsBack) {
+  LocalApp l;
+  // A second version registered by hand (as `olivia train` output would be).
+  olivia::test::write_lite_model(l.dir / "data" / "models" / "v0002", 99);
+  l.app->db().write([](store::Connection& c) {
+    store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "hand"}}, false, ""});
+  });
+  auto held = l.app->model().get();  // an in-flight plan's reference
+  auto a = call(*l.app, "POST", "/v1/models/v0002/activate");
+  ASSERT_EQ(a.status, 200) << a.body;
+  EXPECT_EQ(body_json(a)["previous"], "v0001");
+  EXPECT_EQ(l.app->model().get()->version, "v0002");
+  EXPECT_EQ(held->version, "v0001");  // the old model stays alive for whoever holds it
+  auto p = body_json(call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(5, false).dump()));
+  EXPECT_EQ(p["model_version"], "v0002");
+  auto models = body_json(call(*l.app, "GET", "/v1/models"));
+  ASSERT_EQ(models["models"].size(), 2u);
+  EXPECT_EQ(models["models"][1]["active"], true);
+  EXPECT_EQ(call(*l.app, "POST", "/v1/models/v0001/activate").status, 200);  // rollback
+  EXPECT_EQ(l.app->model().get()->version, "v0001");
+  EXPECT_EQ(call(*l.app, "POST", "/v1/models/v0404/activate").status, 404);
+  EXPECT_EQ(call(*l.app, "GET", "/v1/models/..%2Fetc").status, 404);
+}
+
+TEST(Handlers, TrainJobsAreDeclaredUnsupported) {
+  LocalApp l;
+  auto r = call(*l.app, "POST", "/v1/jobs", R"({"kind": "train"})");
+  EXPECT_EQ(r.status, 409);
+  EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "dance"})").status, 400);
+  EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "llu_update", "params": {"steps": "many"}})").status, 400);
+}
+
+TEST(Handlers, AdmissionGateRefusesPastItsQueue) {
+  AdmissionGate g(1, 1);
+  auto a = g.try_enter(std::chrono::milliseconds(10));
+  ASSERT_TRUE(a);
+  std::atomic<bool> got{false};
+  std::thread waiter([&] {
+    auto b = g.try_enter(std::chrono::milliseconds(2000));
+    got = static_cast<bool>(b);
+  });
+  while (g.waiting() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  EXPECT_FALSE(g.try_enter(std::chrono::milliseconds(10)));  // one running, one waiting: full
+  { auto release = std::move(a); }
+  waiter.join();
+  EXPECT_TRUE(got);
+  EXPECT_EQ(g.running(), 0);
+}
+
+}  // namespace
+}  // namespace olivia::server
