@@ -11,7 +11,6 @@ namespace olivia::sim {
 namespace {
 
 constexpr int kPoses = 10;        // future poses in a trajectory
-constexpr double kFar = 1e4;      // where the robot is put when predicting people without it
 
 struct Candidate {
   double target = 0;     // lateral offset to reach, m (left positive)
@@ -147,7 +146,7 @@ double rollout_cost(const Rollout& r, const CostContext& ctx) {
       if (qs > 0.25 && gap < 2.0 && std::abs(head.dot(q.vel / qs)) > 0.7) {
         const Vec2 u = q.vel / qs;
         const double cross = u.x() * rel.y() - u.y() * rel.x();
-        if (cross < 0) cost += 4.0 * (2.0 - gap) / 2.0 * wt;
+        if (cross < 0) cost += 8.0 * (2.0 - gap) / 2.0 * wt;
       }
     }
     // Groups: static ones are recognised by the way their members face (camera);
@@ -180,7 +179,8 @@ double rollout_cost(const Rollout& r, const CostContext& ctx) {
     for (const auto& m : scene.markings) {
       const double dm = (p - m.position).norm();
       if (!cue(ctx)) break;
-      if (m.kind == "wet_floor" && dm < m.size + rr + 0.1) cost += 120 * wt;
+      const double depth = m.size + rr + 0.1 - dm;  // graded, so grazing the margin is cheap
+      if (m.kind == "wet_floor" && depth > 0) cost += 150 * std::min(1.0, depth / 0.25) * wt;
       if (m.kind == "slow_zone" && dm < m.size + 1.5 && v > 0.5) cost += 40 * sq(v - 0.5) * wt;
     }
     // Blind corners: slow down near them.
@@ -288,20 +288,6 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
   const int per = std::max(1, static_cast<int>(std::lround(cfg.dt / fine_dt)));
   const int steps = per * kPoses;
 
-  // The people's future, predicted without the robot (a conservative expert: it
-  // does not count on people stepping aside).
-  World copy = world;
-  Robot away = scene.robot;
-  away.pose.x += kFar;
-  copy.set_robot(away);
-  std::vector<std::vector<Person>> people;
-  people.reserve(steps + 1);
-  people.push_back(copy.scene().people);
-  for (int k = 0; k < steps; ++k) {
-    copy.step();
-    people.push_back(copy.scene().people);
-  }
-
   // Lane preference: keep right, further with a keep_right sign in view.
   const double hw = world.info().corridor_half_width;
   const double rr = scene.robot.radius;
@@ -312,12 +298,34 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
   CostContext ctx;
   ctx.world = &world;
   ctx.cfg = &cfg;
-  ctx.people = &people;
   ctx.dt = fine_dt;
   ctx.length = route_length(route);
   const double room = hw > 0 ? std::max(0.0, hw - rr - 0.25) : 1.0;
-  ctx.d_pref = sign ? -std::max(0.0, hw > 0 ? hw - rr - 0.2 : 1.0) : -std::min(cfg.keep_right_offset, room);
-  ctx.w_keep_right = sign ? 3.0 : 1.5;
+  // Without a sign: a little right of centre (people are passed on their left by
+  // the side rule in rollout_cost); with one: the right lane, firmly.
+  ctx.d_pref = sign ? -std::max(0.0, hw > 0 ? hw - rr - 0.15 : 1.0)
+                    : -std::min(cfg.keep_right_offset, room);
+  ctx.w_keep_right = sign ? 4.0 : 1.0;
+
+  // The people's future, predicted by rolling the world forward with the robot
+  // on its nominal course (keeping right at a steady pace): people react to it
+  // as they will in the world.
+  const Rollout nominal = roll_candidate(
+      world, Candidate{ctx.d_pref, false, std::max(0.6, scene.robot.v) * cfg.v_max}, ctx.d_pref,
+      steps, fine_dt, cfg);
+  World copy = world;
+  std::vector<std::vector<Person>> people;
+  people.reserve(steps + 1);
+  people.push_back(copy.scene().people);
+  for (int k = 0; k < steps; ++k) {
+    Robot r = copy.scene().robot;
+    r.pose = nominal.poses[k];
+    r.v = nominal.v[k];
+    copy.set_robot(r);
+    copy.step();
+    people.push_back(copy.scene().people);
+  }
+  ctx.people = &people;
 
   const double limit = hw > 0 ? std::max(0.0, hw - rr - 0.1) : 2.0;
   std::vector<double> offsets;

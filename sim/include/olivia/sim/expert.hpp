@@ -28,7 +28,7 @@ struct ExpertConfig {
   double wall_clearance = 0.08;     // m edge to wall below which a candidate is rejected
   double blind_corner_speed = 0.45; // m/s near a blind corner
   double blind_corner_radius = 2.5; // m
-  double keep_right_offset = 0.45;  // m right of the lane centre to keep to (further with a sign)
+  double keep_right_offset = 0.15;  // m right of the lane centre to keep to (a sign: the right lane)
   // Visual cues: when false the expert is "blind" to what only a camera shows
   // (mobility aids and children, keep_right signs, wet_floor markings, the way
   // people face); used to measure how much the image matters.
