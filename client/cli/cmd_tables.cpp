@@ -1,0 +1,232 @@
+// `olivia tables --table1 | --table2`: the paper's two tables in the closed-loop
+// harness on held-out seeds (never the training seeds).
+//   Table I:  the four paper scenarios x {OLiVia-Nav, dwa_social, cv_dwa} x {MSE,
+//             Hausdorff, PSV(0.25 m)}.
+//   Table II: OLiVia-Nav and its ablations (models trained with that input zeroed),
+//             each before and after one LLU update (Eq. 4 on F_I and F_T, TPN/TSM
+//             frozen, |B| = 50, i_t = 1), on a held-out scenario family.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "command.hpp"
+#include "olivia/model/error.hpp"
+#include "model_planner.hpp"
+#include "olivia/model/losses.hpp"
+#include "olivia/model/optim.hpp"
+#include "olivia/sim/baselines.hpp"
+#include "olivia/sim/camera.hpp"
+#include "olivia/sim/expert.hpp"
+#include "olivia/sim/scenarios.hpp"
+#include "olivia/sim/teacher.hpp"
+#include "train_stages.hpp"
+
+namespace olivia::cli {
+namespace {
+
+struct TablesArgs {
+  bool table1 = false, table2 = false;
+  std::string model = "model/default";
+  std::vector<std::pair<std::string, std::string>> ablations;  // label, dir
+  unsigned long long seed_first = 1000, seed_last = 1009;
+  std::string held_out = "yield_to_vulnerable";
+  unsigned long long buffer_seed = 500;
+  int buffer = 50, llu_epochs = 10;
+  float llu_lr = 1e-4f;
+  int jobs = 2;
+};
+
+struct Row {
+  double mse = 0, hd = 0, psv = 0, success = 0;
+  int n = 0;
+};
+
+using Factory = std::function<std::unique_ptr<sim::Planner>()>;
+
+Row run_many(const std::string& family, const Factory& make, const TablesArgs& a) {
+  std::vector<sim::EpisodeMetrics> ms(a.seed_last - a.seed_first + 1);
+  std::atomic<std::size_t> next{0};
+  std::mutex mu;
+  std::string err;
+  auto work = [&] {
+    for (std::size_t i; (i = next++) < ms.size();) {
+      try {
+        auto p = make();
+        ms[i] = sim::run_episode(family, a.seed_first + i, *p);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> l(mu);
+        err = e.what();
+      }
+    }
+  };
+  std::vector<std::thread> ts;
+  for (int t = 0; t < std::max(1, a.jobs); ++t) ts.emplace_back(work);
+  for (auto& t : ts) t.join();
+  if (!err.empty()) throw Error(ErrorKind::kInternal, family + ": " + err);
+  Row r;
+  for (const auto& m : ms) {
+    r.mse += m.mse;
+    r.hd += m.hausdorff;
+    r.psv += m.psv_025;
+    r.success += m.success ? 1 : 0;
+    ++r.n;
+  }
+  if (r.n) {
+    r.mse /= r.n;
+    r.hd /= r.n;
+    r.psv /= r.n;
+    r.success /= r.n;
+  }
+  return r;
+}
+
+std::string fmt(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3f", v);
+  return b;
+}
+
+int table1(const TablesArgs& a) {
+  auto pipe = model::Pipeline::load(a.model);
+  std::vector<std::pair<std::string, Factory>> planners = {
+      {"OLiVia-Nav", [&] { return make_model_planner(pipe, false, "model"); }},
+      {"dwa_social", [] { return sim::make_planner("dwa_social"); }},
+      {"cv_dwa", [] { return sim::make_planner("cv_dwa"); }}};
+  std::cout << "| scenario | method | MSE (m²) | Hausdorff (m) | PSV ≤0.25 m (s) | success |\n"
+               "|---|---|---|---|---|---|\n";
+  for (const auto& fam : sim::paper_families())
+    for (const auto& [name, make] : planners) {
+      const double t0 = now_seconds();
+      const Row r = run_many(fam, make, a);
+      std::cout << "| " << fam << " | " << name << " | " << fmt(r.mse) << " | " << fmt(r.hd) << " | "
+                << fmt(r.psv) << " | " << fmt(r.success) << " |" << std::endl;
+      std::cerr << fam << " " << name << ": " << static_cast<int>(now_seconds() - t0) << " s\n";
+    }
+  return kExitOk;
+}
+
+struct Buffer {
+  std::vector<float> images;  // (B, 3, R, R)
+  std::vector<std::string> captions;
+  int n = 0;
+};
+
+// The LLU buffer: |B| frames of the held-out family (expert-driven episodes on
+// seeds from buffer_seed, disjoint from the test seeds), each with the teacher's caption.
+Buffer make_buffer(const model::Pipeline& p, const TablesArgs& a) {
+  Buffer b;
+  for (unsigned long long s = a.buffer_seed; b.n < a.buffer && s < a.buffer_seed + 200; ++s) {
+    auto planner = sim::make_planner("expert");
+    int step = 0;
+    sim::HarnessConfig hc;
+    hc.compare_with_expert = false;
+    sim::run_episode(a.held_out, s, *planner, hc, [&](const sim::World& w, const sim::PlannerOutput&) {
+      if (b.n >= a.buffer || step++ % 10 != 0) return;
+      const sim::ExpertPlan plan = sim::expert_plan(w);
+      const sim::RgbImage img = sim::render_camera(w.scene());
+      const auto chw = model::preprocess_rgb(img.rgb.data(), img.width, img.height, p.preprocess_config());
+      b.images.insert(b.images.end(), chw.begin(), chw.end());
+      b.captions.push_back(sim::make_captions(w.scene(), plan.action, s * 7919ULL + step).long_text);
+      ++b.n;
+    });
+  }
+  return b;
+}
+
+// One LLU update (paper IV-E, Eq. 4): F_I and F_T fine-tuned on the buffer with the
+// SIT loss (negatives = the buffer's captions, temperature from logit_scale, frozen),
+// then D_T rebuilt with the new F_T over the old bank plus the buffer's captions.
+std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, const Buffer& b, const TablesArgs& a) {
+  auto clip = std::make_shared<model::ClipModel>(p.clip());
+  model::ParamList ps = clip->parameters();
+  clip->logit_scale.requires_grad = false;
+  const auto rows = p.tokenize(b.captions);
+  model::AdamW opt({a.llu_lr, 0.9f, 0.999f, 1e-8f, 0.01f});
+  for (int e = 0; e < a.llu_epochs; ++e) {
+    model::zero_grads(ps);
+    model::ImageEncoder::Cache ic;
+    model::TextEncoder::Cache tc;
+    const model::Mat img = clip->visual.forward(b.images, b.n, &ic);
+    const model::Mat txt = clip->text.forward(rows, &tc);
+    const auto r = model::sit_loss(img, txt, clip->logit_scale.value(0, 0), true);
+    clip->visual.backward(r.d_image, ic);
+    clip->text.backward(r.d_text, tc);
+    model::clip_grad_norm(ps, 1.0);
+    opt.step(ps);
+    std::cerr << "llu epoch " << e + 1 << " SIT loss " << r.loss << "\n";
+  }
+  std::vector<std::string> bank = p.bank().captions();
+  bank.insert(bank.end(), b.captions.begin(), b.captions.end());
+  return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
+}
+
+int table2(const TablesArgs& a) {
+  std::vector<std::pair<std::string, std::string>> models = {{"OLiVia-Nav", a.model}};
+  models.insert(models.end(), a.ablations.begin(), a.ablations.end());
+  std::cout << "Held-out family: " << a.held_out << ", seeds " << a.seed_first << ".." << a.seed_last
+            << "; LLU buffer |B| = " << a.buffer << " frames from seeds " << a.buffer_seed << "+\n\n"
+            << "| model | MSE before | MSE after LLU | Hausdorff before | Hausdorff after | PSV before | PSV after |\n"
+               "|---|---|---|---|---|---|---|\n";
+  for (const auto& [label, dir] : models) {
+    auto before = model::Pipeline::load(dir);
+    const Buffer buf = make_buffer(*before, a);
+    auto after = llu_update(*before, buf, a);
+    const Row r0 = run_many(a.held_out, [&] { return make_model_planner(before, false, "model"); }, a);
+    const Row r1 = run_many(a.held_out, [&] { return make_model_planner(after, false, "model"); }, a);
+    std::cout << "| " << label << " | " << fmt(r0.mse) << " | " << fmt(r1.mse) << " | " << fmt(r0.hd) << " | "
+              << fmt(r1.hd) << " | " << fmt(r0.psv) << " | " << fmt(r1.psv) << " |" << std::endl;
+  }
+  return kExitOk;
+}
+
+int run_tables(const std::vector<std::string>& args) {
+  TablesArgs a;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& k = args[i];
+    auto v = [&]() -> std::string {
+      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
+      return args[++i];
+    };
+    if (k == "--table1") a.table1 = true;
+    else if (k == "--table2") a.table2 = true;
+    else if (k == "--model") a.model = v();
+    else if (k == "--ablation") {
+      const std::string s = v();
+      const auto eq = s.find('=');
+      if (eq == std::string::npos) throw Error(ErrorKind::kInvalidArgument, "--ablation LABEL=DIR");
+      a.ablations.emplace_back(s.substr(0, eq), s.substr(eq + 1));
+    } else if (k == "--seeds") {
+      const std::string s = v();
+      const auto d = s.find("..");
+      a.seed_first = std::stoull(s.substr(0, d));
+      a.seed_last = d == std::string::npos ? a.seed_first : std::stoull(s.substr(d + 2));
+    } else if (k == "--held-out") a.held_out = v();
+    else if (k == "--buffer") a.buffer = std::stoi(v());
+    else if (k == "--llu-epochs") a.llu_epochs = std::stoi(v());
+    else if (k == "--llu-lr") a.llu_lr = std::stof(v());
+    else if (k == "--jobs") a.jobs = std::stoi(v());
+    else throw Error(ErrorKind::kInvalidArgument, "unknown flag " + k);
+  }
+  if (!a.table1 && !a.table2) throw Error(ErrorKind::kInvalidArgument, "--table1 or --table2");
+  model::set_num_threads(1);
+  if (a.table1) table1(a);
+  if (a.table2) table2(a);
+  return kExitOk;
+}
+
+}  // namespace
+
+OLIVIA_CLI_COMMAND("tables", "reproduce the paper's Table I / Table II in the closed-loop harness",
+                   "olivia tables --table1|--table2 [--model DIR] [--ablation 'w/o E_I=DIR' ...]\n"
+                   "              [--seeds 1000..1009] [--held-out FAMILY] [--buffer 50]\n"
+                   "              [--llu-epochs 10] [--llu-lr 1e-4] [--jobs 2]\n"
+                   "Seeds are held out from training (training data uses seeds 0..N-1).",
+                   run_tables);
+
+}  // namespace olivia::cli

@@ -1,0 +1,240 @@
+// `olivia train`: the three-stage training of paper VI (SC-CLIP on D_SC, TPN on
+// D_TPN, TSM on a D_TSM built from the trained TPN's predictions), writing a model
+// version directory (ARCHITECTURE.md "A model version") atomically.
+#include <chrono>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+
+#include "command.hpp"
+#include "olivia/model/error.hpp"
+#include "olivia/model/bpe_trainer.hpp"
+#include "olivia/model/pipeline.hpp"
+#include "train_stages.hpp"
+
+namespace olivia::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct TrainArgs {
+  std::string data, out, preset = "lite", stage = "all", init;
+  unsigned long long seed = 0;
+  bool resume = false, keep_checkpoints = false;
+  int threads = 2;
+  std::size_t max_samples = 0;
+  int bank_size = 64;
+  int max_tokens = 248;  // training truncates token rows to this (SC-CLIP, E_T of D_TSM)
+  model::InputMask mask;
+  StageOptions sc{6, 64, 5e-4f, 0.01f, 3, 0, 0.05f};
+  StageOptions tpn{40, 32, 1e-3f, 1e-4f, 6, 0, 0.05f};
+  StageOptions tsm{40, 128, 1e-3f, 1e-5f, 8, 0, 0.05f};
+};
+
+std::string iso_now() {
+  const std::time_t t = std::time(nullptr);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  return buf;
+}
+
+TrainArgs parse(const std::vector<std::string>& args) {
+  TrainArgs a;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& k = args[i];
+    auto v = [&]() -> std::string {
+      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
+      return args[++i];
+    };
+    if (k == "--data") a.data = v();
+    else if (k == "--out") a.out = v();
+    else if (k == "--preset") a.preset = v();
+    else if (k == "--stage") a.stage = v();
+    else if (k == "--init") a.init = v();
+    else if (k == "--seed") a.seed = std::stoull(v());
+    else if (k == "--resume") a.resume = true;
+    else if (k == "--keep-checkpoints") a.keep_checkpoints = true;
+    else if (k == "--threads") a.threads = std::stoi(v());
+    else if (k == "--max-samples") a.max_samples = std::stoull(v());
+    else if (k == "--bank-size") a.bank_size = std::stoi(v());
+    else if (k == "--max-tokens") a.max_tokens = std::stoi(v());
+    else if (k == "--epochs") a.sc.epochs = a.tpn.epochs = a.tsm.epochs = std::stoi(v());
+    else if (k == "--epochs-sc-clip") a.sc.epochs = std::stoi(v());
+    else if (k == "--epochs-tpn") a.tpn.epochs = std::stoi(v());
+    else if (k == "--epochs-tsm") a.tsm.epochs = std::stoi(v());
+    else if (k == "--minutes-sc-clip") a.sc.minutes = std::stod(v());
+    else if (k == "--minutes-tpn") a.tpn.minutes = std::stod(v());
+    else if (k == "--minutes-tsm") a.tsm.minutes = std::stod(v());
+    else if (k == "--zero") {
+      const std::string z = v();
+      if (z == "image") a.mask.zero_image = true;
+      else if (z == "lidar") a.mask.zero_lidar = true;
+      else if (z == "text") a.mask.zero_text = true;
+      else if (z == "goal") a.mask.zero_goal = true;
+      else throw Error(ErrorKind::kInvalidArgument, "--zero image|lidar|text|goal");
+    } else throw Error(ErrorKind::kInvalidArgument, "unknown flag " + k);
+  }
+  if (a.data.empty() || a.out.empty()) throw Error(ErrorKind::kInvalidArgument, "--data and --out are required");
+  if (a.stage != "all" && a.stage != "sc_clip" && a.stage != "tpn" && a.stage != "tsm")
+    throw Error(ErrorKind::kInvalidArgument, "--stage sc_clip|tpn|tsm|all");
+  if (a.stage != "all" && a.stage != "sc_clip" && a.init.empty())
+    throw Error(ErrorKind::kInvalidArgument, "--stage " + a.stage + " needs --init MODEL_DIR (the earlier stages)");
+  return a;
+}
+
+int run_train(const std::vector<std::string>& argv) {
+  const TrainArgs a = parse(argv);
+  const double t_start = now_seconds();
+  model::set_num_threads(a.threads);
+  const fs::path out(a.out);
+  if (fs::exists(out / "model.safetensors"))
+    throw Error(ErrorKind::kConflict, a.out + ": a model version already exists there");
+  const fs::path ckpt = out / "checkpoints";
+  fs::create_directories(ckpt);
+  StageContext ctx{ckpt, a.resume, a.seed};
+  std::ostringstream cmd;
+  cmd << "olivia train";
+  for (const auto& s : argv) cmd << " " << s;
+
+  // Model parts: from --init (a finished version) or fresh.
+  std::shared_ptr<model::ClipModel> clip;
+  std::vector<model::BpeMerge> merges;
+  model::PipelineConfig pc;
+  std::shared_ptr<const model::Pipeline> parent;
+  if (!a.init.empty()) {
+    parent = model::Pipeline::load(a.init);
+    clip = std::make_shared<model::ClipModel>(parent->clip());
+    pc = parent->config();
+    const std::string text = [&] {
+      std::ifstream in(fs::path(a.init) / "merges.txt");
+      std::stringstream ss;
+      ss << in.rdbuf();
+      return ss.str();
+    }();
+    std::istringstream ls(text);
+    std::string line;
+    std::getline(ls, line);
+    while (std::getline(ls, line)) {
+      const auto sp = line.find(' ');
+      if (sp != std::string::npos) merges.emplace_back(line.substr(0, sp), line.substr(sp + 1));
+    }
+  }
+  model::ClipConfig cc = clip ? clip->config() : model::ClipConfig::preset(a.preset);
+  pc.tpn.embed_dim = pc.tsm.embed_dim = cc.embed_dim;
+  pc.inputs = a.mask;
+  pc.context_length = std::min(a.max_tokens, cc.context_length);
+  std::cerr << "train: loading " << a.data << "\n";
+  // --data DIR[,DIR...]: data sets are concatenated (e.g. a train and a val directory).
+  TrainData data;
+  std::vector<nlohmann::json> dataset_cards;
+  {
+    std::stringstream ss(a.data);
+    std::string dir;
+    while (std::getline(ss, dir, ',')) {
+      if (dir.empty()) continue;
+      TrainData part = load_train_data(dir, cc.image_resolution, pc.tpn, a.threads, a.max_samples);
+      dataset_cards.push_back({{"id", fs::path(dir).filename().string()}, {"path", dir},
+                               {"hash", part.manifest_hash}, {"samples", part.samples.size()}});
+      const int base = static_cast<int>(data.samples.size());
+      for (int i : part.train) data.train.push_back(base + i);
+      for (int i : part.val) data.val.push_back(base + i);
+      for (auto& s : part.samples) data.samples.push_back(std::move(s));
+    }
+  }
+  std::cerr << "train: " << data.train.size() << " train, " << data.val.size() << " val samples ("
+            << static_cast<int>(now_seconds() - t_start) << " s)\n";
+  if (data.train.empty() || data.val.empty())
+    throw Error(ErrorKind::kInvalidArgument, a.data + ": needs both train and val samples");
+
+  nlohmann::json metrics;
+  std::vector<std::string> texts;
+  for (int i : data.train) {
+    texts.push_back(data.samples[i].caption_long);
+    texts.push_back(data.samples[i].caption_short);
+  }
+  if (!clip) {
+    model::BpeTrainerOptions bo;
+    bo.num_merges = static_cast<std::size_t>(cc.vocab_size - 512 - 2);
+    merges = model::train_bpe(texts, bo);
+    clip = model::ClipModel::random(cc, a.seed);
+  }
+  const model::Tokenizer tok(merges);
+  if (a.stage == "all" || a.stage == "sc_clip") {
+    metrics["sc_clip"] = train_sc_clip(*clip, tok, data, a.sc, ctx, a.max_tokens);
+    metrics["sc_clip"].erase("history");
+  }
+  const model::Mat image_emb = embed_all_images(*clip, data);
+  model::Rng rng(a.seed + 17);
+  model::Tpn tpn(pc.tpn);
+  if (parent && a.stage == "tsm") tpn = parent->tpn();
+  else tpn.init(rng);
+  if (a.stage == "all" || a.stage == "tpn") {
+    metrics["tpn"] = train_tpn(tpn, image_emb, data, a.mask.tpn(), a.tpn, ctx);
+    metrics["tpn"].erase("history");
+  }
+  std::vector<std::string> longs;
+  for (const auto& s : data.samples) longs.push_back(s.caption_long);
+  const model::Mat text_emb = embed_all_texts(*clip, tok, longs, a.max_tokens);
+  model::Tsm tsm(pc.tsm);
+  tsm.init(rng);
+  metrics["tsm"] = train_tsm(tsm, tpn, image_emb, text_emb, data, a.mask, a.tsm, ctx);
+  metrics["tsm"].erase("history");
+
+  // D_T seed captions: a seeded random subset of the training long captions.
+  std::vector<int> order = data.train;
+  std::shuffle(order.begin(), order.end(), rng);
+  std::vector<std::string> bank;
+  for (int i = 0; i < std::min<int>(a.bank_size, static_cast<int>(order.size())); ++i)
+    bank.push_back(data.samples[order[static_cast<std::size_t>(i)]].caption_long);
+
+  const double wall = now_seconds() - t_start;
+  metrics["train_wall_seconds"] = wall;
+  nlohmann::json card = {
+      {"version", out.filename().string()},
+      {"parent", a.init.empty() ? nlohmann::json(nullptr) : nlohmann::json(fs::path(a.init).filename().string())},
+      {"datasets", dataset_cards},
+      {"dataset_roles", "D_SC and D_TPN are these frames; D_TSM is built from the trained TPN's predictions"},
+      {"seed", a.seed},
+      {"preset", a.preset},
+      {"command", cmd.str()},
+      {"inputs", a.mask},
+      {"metrics", metrics},
+      {"created_at", iso_now()}};
+  if (const char* extra = std::getenv("OLIVIA_TRAIN_CARD_COMMANDS")) card["commands"] = extra;
+  model::ModelVersionFiles files{clip.get(), &tpn, &tsm, pc, merges, card, bank};
+  const fs::path fresh = out.string() + ".new";
+  fs::remove_all(fresh);
+  model::write_model_version(fresh, files);
+  // Swap in: the checkpoints stay beside the version unless asked to keep them inside.
+  const fs::path old = out.string() + ".old";
+  fs::remove_all(old);
+  fs::rename(out, old);
+  fs::rename(fresh, out);
+  if (a.keep_checkpoints) fs::rename(old / "checkpoints", out / "checkpoints");
+  fs::remove_all(old);
+  std::cerr << "train: wrote " << out << " in " << static_cast<int>(wall) << " s\n";
+  std::cout << card.dump(2) << "\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+OLIVIA_CLI_COMMAND(
+    "train", "train OLiVia-Nav (SC-CLIP, TPN, TSM) and write a model version directory",
+    "olivia train --data DIR --out MODEL_DIR [--preset lite] [--stage sc_clip|tpn|tsm|all]\n"
+    "             [--init MODEL_DIR] [--seed N] [--epochs N] [--epochs-sc-clip N] [--epochs-tpn N]\n"
+    "             [--epochs-tsm N] [--minutes-sc-clip M] [--minutes-tpn M] [--minutes-tsm M]\n"
+    "             [--zero image|lidar|text|goal] [--threads T] [--max-samples N] [--bank-size N]\n"
+    "             [--max-tokens N (truncate captions in training; default 248)]\n"
+    "             [--resume] [--keep-checkpoints]\n"
+    "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
+    "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages. Checkpoints per\n"
+    "epoch in MODEL_DIR/checkpoints/ (--resume continues; optimiser moments restart). --zero trains\n"
+    "an ablation with that input zeroed (recorded in config.json and used at inference).",
+    run_train);
+
+}  // namespace olivia::cli
