@@ -1,0 +1,232 @@
+// `olivia eval`: closed-loop evaluation of planners in the synthetic world
+// (sim/harness.hpp), printing a Table I-shaped table and optionally JSON.
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "command.hpp"
+#include "olivia/sim/baselines.hpp"
+#include "olivia/sim/harness.hpp"
+#include "olivia/sim/scenarios.hpp"
+
+namespace olivia::cli {
+namespace {
+
+using sim::EpisodeMetrics;
+
+struct EvalArgs {
+  std::vector<std::string> planners{"expert"};
+  std::string scenario = "paper4";
+  unsigned long long seed_first = 0, seed_last = 9;
+  std::string json_path;  // "-" for stdout
+  std::string model_dir;
+  int jobs = 2;
+  bool compare = true;
+};
+
+std::vector<std::string> split_commas(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+unsigned long long parse_u64(const std::string& s, const std::string& flag) {
+  try {
+    std::size_t used = 0;
+    const unsigned long long v = std::stoull(s, &used);
+    if (used == s.size()) return v;
+  } catch (const std::exception&) {
+  }
+  throw Error(ErrorKind::kInvalidArgument, flag + ": not a number: '" + s + "'");
+}
+
+EvalArgs parse(const std::vector<std::string>& args) {
+  EvalArgs a;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& k = args[i];
+    const auto value = [&]() -> const std::string& {
+      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
+      return args[++i];
+    };
+    if (k == "--planner") a.planners = split_commas(value());
+    else if (k == "--scenario") a.scenario = value();
+    else if (k == "--seeds") {
+      const std::string v = value();
+      const auto dots = v.find("..");
+      if (dots == std::string::npos) {
+        a.seed_first = a.seed_last = parse_u64(v, k);
+      } else {
+        a.seed_first = parse_u64(v.substr(0, dots), k);
+        a.seed_last = parse_u64(v.substr(dots + 2), k);
+      }
+      if (a.seed_last < a.seed_first) throw Error(ErrorKind::kInvalidArgument, "--seeds: A..B with A <= B");
+    } else if (k == "--trials") {
+      const unsigned long long n = parse_u64(value(), k);
+      if (n == 0) throw Error(ErrorKind::kInvalidArgument, "--trials must be >= 1");
+      a.seed_last = a.seed_first + n - 1;
+    } else if (k == "--json") {
+      a.json_path = (i + 1 < args.size() && args[i + 1].rfind("--", 0) != 0) ? args[++i] : "-";
+    } else if (k == "--model") a.model_dir = value();
+    else if (k == "--jobs") a.jobs = static_cast<int>(parse_u64(value(), k));
+    else if (k == "--no-compare") a.compare = false;
+    else throw Error(ErrorKind::kInvalidArgument, "unknown option '" + k + "' (see olivia eval --help)");
+  }
+  if (a.jobs < 1) a.jobs = 1;
+  return a;
+}
+
+nlohmann::json to_json(const EpisodeMetrics& m) {
+  return {{"scenario", m.scenario},   {"seed", m.seed},
+          {"planner", m.planner},     {"success", m.success},
+          {"collision", m.collision}, {"timeout", m.timeout},
+          {"time_to_goal", m.time_to_goal}, {"path_length_ratio", m.path_length_ratio},
+          {"jerk", m.jerk},           {"psv_025", m.psv_025},
+          {"psv_050", m.psv_050},     {"min_gap", m.min_gap},
+          {"mse", m.mse},             {"hausdorff", m.hausdorff},
+          {"plans", m.plans}};
+}
+
+struct Job {
+  std::string planner, scenario;
+  unsigned long long seed;
+};
+
+int run_eval(const std::vector<std::string>& argv) {
+  const EvalArgs a = parse(argv);
+  const auto families = sim::expand_families(a.scenario);
+  sim::PlannerOptions opts;
+  if (!a.model_dir.empty()) opts["model"] = a.model_dir;
+  const auto known = sim::planner_names();
+  for (const auto& p : a.planners) {
+    if (std::find(known.begin(), known.end(), p) == known.end()) {
+      if (p == "model")
+        throw Error(ErrorKind::kInvalidArgument,
+                    "the 'model' planner is not registered in this build (it registers itself "
+                    "with olivia::sim::register_planner(\"model\", ...); pass --model DIR)");
+      sim::make_planner(p, opts);  // throws with the list of known planners
+    }
+  }
+  std::vector<Job> jobs;
+  for (const auto& p : a.planners)
+    for (const auto& f : families)
+      for (unsigned long long s = a.seed_first; s <= a.seed_last; ++s) jobs.push_back({p, f, s});
+  std::vector<EpisodeMetrics> results(jobs.size());
+  std::atomic<std::size_t> next{0};
+  std::mutex err_mu;
+  std::string first_error;
+  sim::HarnessConfig cfg;
+  cfg.compare_with_expert = a.compare;
+  const auto worker = [&]() {
+    for (;;) {
+      const std::size_t i = next.fetch_add(1);
+      if (i >= jobs.size()) return;
+      try {
+        auto planner = sim::make_planner(jobs[i].planner, opts);
+        results[i] = sim::run_episode(jobs[i].scenario, jobs[i].seed, *planner, cfg);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(err_mu);
+        if (first_error.empty()) first_error = e.what();
+        next = jobs.size();
+      }
+      if (isatty(2)) std::fprintf(stderr, "\r%zu/%zu episodes", std::min(i + 1, jobs.size()), jobs.size());
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 0; t < a.jobs; ++t) threads.emplace_back(worker);
+  for (auto& t : threads) t.join();
+  if (isatty(2)) std::fprintf(stderr, "\n");
+  if (!first_error.empty()) throw Error(ErrorKind::kInternal, first_error);
+
+  // Aggregate per (scenario, planner).
+  std::map<std::pair<std::string, std::string>, std::vector<const EpisodeMetrics*>> by;
+  for (std::size_t i = 0; i < jobs.size(); ++i) by[{jobs[i].scenario, jobs[i].planner}].push_back(&results[i]);
+  nlohmann::json summary = nlohmann::json::array();
+  std::printf("%-30s %-13s %5s %5s %11s %11s %11s %11s %11s %6s %6s\n", "scenario", "planner", "succ",
+              "coll", "MSE", "Haus", "PSV0.25 s", "PSV0.5 s", "time s", "len", "jerk");
+  const auto fmt = [](const sim::MeanStd& m) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3f±%.3f", m.mean, m.stddev);
+    return std::string(buf);
+  };
+  for (const auto& f : families) {
+    for (const auto& p : a.planners) {
+      const auto& eps = by[{f, p}];
+      std::vector<double> mse, haus, psv25, psv50, time, len, jerk;
+      int succ = 0, coll = 0;
+      for (const auto* m : eps) {
+        succ += m->success;
+        coll += m->collision;
+        mse.push_back(m->mse);
+        haus.push_back(m->hausdorff);
+        psv25.push_back(m->psv_025);
+        psv50.push_back(m->psv_050);
+        time.push_back(m->time_to_goal);
+        len.push_back(m->path_length_ratio);
+        jerk.push_back(m->jerk);
+      }
+      const double n = std::max<std::size_t>(1, eps.size());
+      std::printf("%-30s %-13s %4.0f%% %4.0f%% %11s %11s %11s %11s %11s %6.2f %6.2f\n", f.c_str(),
+                  p.c_str(), 100.0 * succ / n, 100.0 * coll / n, fmt(sim::mean_std(mse)).c_str(),
+                  fmt(sim::mean_std(haus)).c_str(), fmt(sim::mean_std(psv25)).c_str(),
+                  fmt(sim::mean_std(psv50)).c_str(), fmt(sim::mean_std(time)).c_str(),
+                  sim::mean_std(len).mean, sim::mean_std(jerk).mean);
+      const auto ms = [](const std::vector<double>& v) {
+        const auto m = sim::mean_std(v);
+        return nlohmann::json{{"mean", m.mean}, {"std", m.stddev}};
+      };
+      summary.push_back({{"scenario", f},       {"planner", p},          {"episodes", eps.size()},
+                         {"success_rate", succ / n}, {"collision_rate", coll / n},
+                         {"mse", ms(mse)},      {"hausdorff", ms(haus)}, {"psv_025", ms(psv25)},
+                         {"psv_050", ms(psv50)}, {"time_to_goal", ms(time)},
+                         {"path_length_ratio", ms(len)}, {"jerk", ms(jerk)}});
+    }
+  }
+  if (!a.json_path.empty()) {
+    nlohmann::json episodes = nlohmann::json::array();
+    for (const auto& m : results) episodes.push_back(to_json(m));
+    const nlohmann::json doc = {{"summary", summary}, {"episodes", episodes}};
+    if (a.json_path == "-") {
+      std::cout << doc.dump(2) << "\n";
+    } else {
+      std::ofstream out(a.json_path);
+      if (!out) throw Error(ErrorKind::kIo, "cannot write " + a.json_path);
+      out << doc.dump(2) << "\n";
+    }
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic world",
+                   "usage: olivia eval [--planner P[,P...]] [--scenario F|paper4|all|train|held_out]\n"
+                   "                   [--seeds A..B | --trials N] [--json [FILE]] [--jobs N]\n"
+                   "                   [--model DIR] [--no-compare]\n\n"
+                   "Runs each planner on each scenario family and seed in the closed-loop harness:\n"
+                   "the planner re-plans at its own rate, a unicycle follower tracks its plan within\n"
+                   "Jackal-like limits (v <= 1 m/s, |omega| <= 1.5 rad/s), people react to the robot.\n"
+                   "Prints mean±std per scenario and planner: success and collision rates, open-loop\n"
+                   "MSE (m^2) and Hausdorff (m) against the expert at every re-plan, PSV (s) at 0.25 m\n"
+                   "and 0.5 m, time, path-length ratio and jerk (m/s^3).\n\n"
+                   "planners: expert, expert_blind (the expert without camera-only cues), straight,\n"
+                   "          dwa_social, cv_dwa, social_force; model (with --model DIR) when a model\n"
+                   "          adapter has registered itself.\n"
+                   "defaults: --planner expert --scenario paper4 --seeds 0..9 --jobs 2",
+                   run_eval);
+
+}  // namespace olivia::cli
