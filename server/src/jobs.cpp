@@ -11,6 +11,10 @@
 
 #include "olivia/server/log.hpp"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace olivia::server {
 
 double unix_now() {
@@ -22,6 +26,11 @@ namespace {
 void lower_thread_priority() {
   const auto tid = static_cast<id_t>(::syscall(SYS_gettid));
   ::setpriority(PRIO_PROCESS, tid, 10);
+#ifdef _OPENMP
+  // One thread for background work (a per-thread setting): a niced OpenMP team would
+  // spin against the plan handlers on a small machine.
+  omp_set_num_threads(1);
+#endif
 }
 }  // namespace
 
