@@ -2,7 +2,9 @@
 // from the job's server-sent events). Operator role.
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
+#include <thread>
 #include <iostream>
 
 #include "command.hpp"
@@ -35,7 +37,9 @@ int watch(client::Api& api, std::int64_t id, bool json) {
     std::fflush(stderr);
   };
   draw(job);
-  if (!job.finished()) {
+  // The server may end a stream before the job ends (a time limit, a restart): reconnect.
+  for (int reconnect = 0; !job.finished(); ++reconnect) {
+    if (reconnect > 0) std::this_thread::sleep_for(std::chrono::seconds(1));
     job = api.watch_job(id, [&](const client::JobEvent& e) {
       if (json) std::cout << nlohmann::json{{"event", e.event}, {"data", e.data}}.dump() << std::endl;
       if (e.job) {

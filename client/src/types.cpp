@@ -354,7 +354,7 @@ ImportResult ImportResult::from_json(const json& j) {
       const auto& err = e["error"];
       l.error = err.is_object() ? str(err, "message") : (err.is_string() ? err.get<std::string>() : "");
     }
-    const bool failed = !l.error.empty() || l.status == "error" || l.status == "failed" || l.status == "rejected";
+    const bool failed = (e.contains("ok") && e["ok"].is_boolean() && !e["ok"].get<bool>()) || !l.error.empty() || l.status == "error" || l.status == "failed" || l.status == "rejected";
     (failed ? r.failed : r.ok) += 1;
     r.lines.push_back(std::move(l));
     ++n;
