@@ -2,14 +2,16 @@
 // test pattern): constructed ready to serve, stopped and joined in the destructor.
 #pragma once
 
+// The project headers come first: httplib.h pulls in <resolv.h>, whose `_res` macro
+// breaks Eigen's headers when they are included after it.
+#include "olivia/server/app.hpp"
+#include "olivia/server/http_server.hpp"
+#include "test_support.hpp"
+
 #include <httplib.h>
 
 #include <memory>
 #include <thread>
-
-#include "olivia/server/app.hpp"
-#include "olivia/server/http_server.hpp"
-#include "test_support.hpp"
 
 namespace olivia::test {
 
