@@ -100,18 +100,24 @@ struct HttpServer::Impl {
     // A request without Content-Length and not chunked has no body (RFC 9112 6.3).
     const bool has_body = in.has_header("Content-Length") || in.has_header("Transfer-Encoding");
     if (reader && in.has_header("Content-Length")) {
-      // Refuse a declared length past the limit before reading a byte of it.
+      // A declared length past the limit is refused without keeping any of it. Bodies
+      // up to kDrainCap are read and discarded first (httplib skips them for us), so
+      // the client, still sending, gets the 413 instead of a reset connection; past
+      // that the connection is closed rather than tying up a worker.
       const auto declared = in.get_header_value("Content-Length");
       char* end = nullptr;
       const unsigned long long n = std::strtoull(declared.c_str(), &end, 10);
-      if (end == declared.c_str() || *end != '\0' ||
-          n > static_cast<unsigned long long>(config.max_body_bytes)) {
-        res = end == declared.c_str() || *end != '\0'
-                  ? error_response(400, "invalid_request", "bad Content-Length")
-                  : error_response(413, "payload_too_large",
-                                   "request body exceeds " + std::to_string(config.max_body_bytes) +
-                                       " bytes (--max-body-bytes)");
-        res.headers.emplace_back("Connection", "close");
+      const bool malformed = end == declared.c_str() || *end != '\0';
+      if (malformed || n > static_cast<unsigned long long>(config.max_body_bytes)) {
+        constexpr unsigned long long kDrainCap = 64ull << 20;
+        const bool drain = !malformed && n <= std::max<unsigned long long>(
+                                                 kDrainCap, 4ull * static_cast<unsigned long long>(config.max_body_bytes));
+        if (drain) (*reader)([](const char*, size_t) { return true; });
+        res = malformed ? error_response(400, "invalid_request", "bad Content-Length")
+                        : error_response(413, "payload_too_large",
+                                         "request body exceeds " + std::to_string(config.max_body_bytes) +
+                                             " bytes (--max-body-bytes)");
+        if (!drain) res.headers.emplace_back("Connection", "close");
         to_httplib(res, out);
         return;
       }
