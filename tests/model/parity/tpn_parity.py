@@ -7,7 +7,6 @@ length + JSON header + raw little-endian data). Exit 0 pass, 1 fail, 77 no torch
 import argparse
 import json
 import os
-import struct
 import subprocess
 import sys
 import tempfile
@@ -27,35 +26,9 @@ CFG = dict(embed_dim=16, channels=64, heads=32, ffn_hidden=48, image_tokens=3, g
 B, NPTS = 3, 400
 
 
-def save_safetensors(path, tensors):
-    header, blobs, off = {}, [], 0
-    for name, t in tensors.items():
-        a = np.ascontiguousarray(t.detach().cpu().numpy().astype("<f4"))
-        b = a.tobytes()
-        header[name] = {"dtype": "F32", "shape": list(a.shape), "data_offsets": [off, off + len(b)]}
-        blobs.append(b)
-        off += len(b)
-    h = json.dumps(header).encode()
-    h += b" " * ((8 - len(h) % 8) % 8)
-    with open(path, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
-
-
-def load_safetensors(path):
-    with open(path, "rb") as f:
-        data = f.read()
-    n = struct.unpack("<Q", data[:8])[0]
-    header = json.loads(data[8:8 + n])
-    out = {}
-    for name, info in header.items():
-        if name == "__metadata__":
-            continue
-        lo, hi = info["data_offsets"]
-        out[name] = np.frombuffer(data[8 + n + lo:8 + n + hi], dtype="<f4").reshape(info["shape"])
-    return out
+# The hand-written safetensors reader/writer is shared with the CLIP parity test.
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from clip_reference import load_safetensors, save_safetensors  # noqa: E402
 
 
 class Block(nn.Module):
