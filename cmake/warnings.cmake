@@ -1,9 +1,6 @@
 # olivia_target_defaults(<target>): the project's warning and optimisation flags.
 function(olivia_target_defaults target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-missing-field-initializers)
-  if(OLIVIA_NATIVE)
-    target_compile_options(${target} PRIVATE -march=native)
-  endif()
 endfunction()
 
 # olivia_library(<name> <folder-dir>): one static library per top-level folder,

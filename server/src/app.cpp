@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <fstream>
 
+#include "olivia/model/tensor.hpp"
 #include "olivia/server/log.hpp"
 #include "olivia/server/routes_web.hpp"
 
@@ -13,6 +14,9 @@ namespace fs = std::filesystem;
 
 App::App(ServerConfig config) : config_(std::move(config)) {
   set_log_level(config_.log_level);
+  // Plans run concurrently on the HTTP workers, one request per core: a matrix product
+  // that fanned out to an OpenMP team per request would oversubscribe the cores and spin.
+  model::set_num_threads(1);
   fs::create_directories(config_.data_dir);
   db_ = std::make_unique<store::Database>(fs::path(config_.data_dir) / "olivia.db");
   auth_ = std::make_unique<TokenAuth>(db_.get(), config_.tokens_file);
