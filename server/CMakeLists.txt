@@ -18,8 +18,3 @@ configure_file(${CMAKE_CURRENT_SOURCE_DIR}/api/openapi_spec.cpp.in
 target_sources(olivia_server PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/openapi_spec.cpp)
 target_compile_definitions(olivia_server PRIVATE OLIVIA_OPENAPI_FILE="${CMAKE_CURRENT_SOURCE_DIR}/api/openapi.json")
 
-# The planner (TPN + TSM via model/pipeline.hpp) is used once the model library has it;
-# until then plan answers with the geometric fallback (server/src/engine.cpp).
-if(EXISTS ${CMAKE_SOURCE_DIR}/model/src/pipeline.cpp)
-  target_compile_definitions(olivia_server PRIVATE OLIVIA_HAVE_PIPELINE=1)
-endif()

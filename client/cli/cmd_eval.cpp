@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "tables.hpp"
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/harness.hpp"
 #include "olivia/sim/scenarios.hpp"
@@ -107,6 +108,8 @@ struct Job {
 };
 
 int run_eval(const std::vector<std::string>& argv) {
+  for (const auto& a : argv)
+    if (a == "--table1" || a == "--table2") return run_tables(argv);
   const EvalArgs a = parse(argv);
   const auto families = sim::expand_families(a.scenario);
   sim::PlannerOptions opts;
@@ -216,7 +219,8 @@ int run_eval(const std::vector<std::string>& argv) {
 OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic world",
                    "usage: olivia eval [--planner P[,P...]] [--scenario F|paper4|all|train|held_out]\n"
                    "                   [--seeds A..B | --trials N] [--json [FILE]] [--jobs N]\n"
-                   "                   [--model DIR] [--no-compare]\n\n"
+                   "                   [--model DIR] [--no-compare]\n"
+                   "       olivia eval --table1|--table2 [flags of `olivia tables`]: the paper's tables\n\n"
                    "Runs each planner on each scenario family and seed in the closed-loop harness:\n"
                    "the planner re-plans at its own rate, a unicycle follower tracks its plan within\n"
                    "Jackal-like limits (v <= 1 m/s, |omega| <= 1.5 rad/s), people react to the robot.\n"

@@ -5,6 +5,7 @@
 //   Table II: OLiVia-Nav and its ablations (models trained with that input zeroed),
 //             each before and after one LLU update (Eq. 4 on F_I and F_T, TPN/TSM
 //             frozen, |B| = 50, i_t = 1), on a held-out scenario family.
+// `olivia eval --table1 | --table2` runs the same (tables.hpp).
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -16,6 +17,7 @@
 #include <thread>
 
 #include "command.hpp"
+#include "tables.hpp"
 #include "olivia/model/error.hpp"
 #include "model_planner.hpp"
 #include "olivia/model/losses.hpp"
@@ -34,6 +36,7 @@ struct TablesArgs {
   bool table1 = false, table2 = false;
   std::string model = "model/default";
   std::vector<std::pair<std::string, std::string>> ablations;  // label, dir
+  bool zeroed_ablations = false;  // w/o E_I, E_T, E_L: the full model with that input zeroed
   unsigned long long seed_first = 1000, seed_last = 1009;
   std::string held_out = "yield_to_vulnerable";
   unsigned long long buffer_seed = 500;
@@ -166,15 +169,31 @@ std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, cons
   return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
 }
 
+// The full model with one input zeroed at inference (an ablation that is not retrained).
+std::shared_ptr<const model::Pipeline> zeroed(const std::shared_ptr<const model::Pipeline>& p, const std::string& what) {
+  model::PipelineConfig c = p->config();
+  if (what == "image") c.inputs.zero_image = true;
+  if (what == "text") c.inputs.zero_text = true;
+  if (what == "lidar") c.inputs.zero_lidar = true;
+  return model::Pipeline::from_parts(std::make_shared<model::ClipModel>(p->clip()), p->tokenizer(), p->tpn(),
+                                     p->tsm(), c, p->bank().captions());
+}
+
 int table2(const TablesArgs& a) {
-  std::vector<std::pair<std::string, std::string>> models = {{"OLiVia-Nav", a.model}};
-  models.insert(models.end(), a.ablations.begin(), a.ablations.end());
+  using Loader = std::function<std::shared_ptr<const model::Pipeline>()>;
+  std::vector<std::pair<std::string, Loader>> models = {{"OLiVia-Nav", [&] { return model::Pipeline::load(a.model); }}};
+  for (const auto& [label, dir] : a.ablations) models.emplace_back(label, [dir = dir] { return model::Pipeline::load(dir); });
+  if (a.zeroed_ablations) {
+    for (const auto& [label, what] : std::vector<std::pair<std::string, std::string>>{
+             {"w/o E_I (zeroed)", "image"}, {"w/o E_T (zeroed)", "text"}, {"w/o E_L (zeroed)", "lidar"}})
+      models.emplace_back(label, [&a, what = what] { return zeroed(model::Pipeline::load(a.model), what); });
+  }
   std::cout << "Held-out family: " << a.held_out << ", seeds " << a.seed_first << ".." << a.seed_last
             << "; LLU buffer |B| = " << a.buffer << " frames from seeds " << a.buffer_seed << "+\n\n"
             << "| model | MSE before | MSE after LLU | Hausdorff before | Hausdorff after | PSV before | PSV after |\n"
                "|---|---|---|---|---|---|---|\n";
-  for (const auto& [label, dir] : models) {
-    auto before = model::Pipeline::load(dir);
+  for (const auto& [label, load] : models) {
+    auto before = load();
     const Buffer buf = make_buffer(*before, a);
     auto after = llu_update(*before, buf, a);
     const Row r0 = run_many(a.held_out, [&] { return make_model_planner(before, false, "model"); }, a);
@@ -184,6 +203,8 @@ int table2(const TablesArgs& a) {
   }
   return kExitOk;
 }
+
+}  // namespace
 
 int run_tables(const std::vector<std::string>& args) {
   TablesArgs a;
@@ -201,6 +222,8 @@ int run_tables(const std::vector<std::string>& args) {
       const auto eq = s.find('=');
       if (eq == std::string::npos) throw Error(ErrorKind::kInvalidArgument, "--ablation LABEL=DIR");
       a.ablations.emplace_back(s.substr(0, eq), s.substr(eq + 1));
+    } else if (k == "--zeroed-ablations") {
+      a.zeroed_ablations = true;
     } else if (k == "--seeds") {
       const std::string s = v();
       const auto d = s.find("..");
@@ -220,13 +243,13 @@ int run_tables(const std::vector<std::string>& args) {
   return kExitOk;
 }
 
-}  // namespace
-
 OLIVIA_CLI_COMMAND("tables", "reproduce the paper's Table I / Table II in the closed-loop harness",
-                   "olivia tables --table1|--table2 [--model DIR] [--ablation 'w/o E_I=DIR' ...]\n"
+                   "olivia tables --table1|--table2 [--model DIR] [--ablation 'w/o E_I=DIR' ...] [--zeroed-ablations]\n"
                    "              [--seeds 1000..1009] [--held-out FAMILY] [--buffer 50]\n"
                    "              [--llu-epochs 10] [--llu-lr 1e-4] [--jobs 2]\n"
-                   "Seeds are held out from training (training data uses seeds 0..N-1).",
+                   "Seeds are held out from training (training data uses seeds 0..N-1).\n"
+                   "--zeroed-ablations adds w/o E_I, E_T, E_L as the full model with that input zeroed\n"
+                   "at inference (not retrained). Same as `olivia eval --table1|--table2 ...`.",
                    run_tables);
 
 }  // namespace olivia::cli

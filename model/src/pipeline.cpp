@@ -247,18 +247,25 @@ PlanResult Pipeline::plan(const PlanRequest& req) const {
   const auto t0 = Clock::now();
   PlanResult r;
   // decode + preprocess
-  std::vector<float> chw;
-  if (req.image) {
-    chw = preprocess_rgb(*req.image, preprocess_config());
-  } else if (req.image_bytes && req.image_size > 0) {
-    chw = preprocess_image(req.image_bytes, req.image_size, preprocess_config());
-  } else {
-    throw ModelError(ErrorKind::kInvalidArgument, "plan: no image");
-  }
-  r.timings.decode = ms_since(t0);
   auto t = Clock::now();
-  r.image_embedding = clip_->embed_images(chw, 1).row(0);
-  r.timings.image_encoder = ms_since(t);
+  if (req.image_embedding) {
+    if (req.image_embedding->cols() != clip_->config().embed_dim)
+      throw ModelError(ErrorKind::kInvalidArgument, "plan: image embedding width != embed_dim");
+    r.image_embedding = *req.image_embedding;
+  } else {
+    std::vector<float> chw;
+    if (req.image) {
+      chw = preprocess_rgb(*req.image, preprocess_config());
+    } else if (req.image_bytes && req.image_size > 0) {
+      chw = preprocess_image(req.image_bytes, req.image_size, preprocess_config());
+    } else {
+      throw ModelError(ErrorKind::kInvalidArgument, "plan: no image");
+    }
+    r.timings.decode = ms_since(t0);
+    t = Clock::now();
+    r.image_embedding = clip_->embed_images(chw, 1).row(0);
+    r.timings.image_encoder = ms_since(t);
+  }
   // retrieve E_T: cosine top-1 in D_T
   t = Clock::now();
   const TextBank& bank = req.bank ? *req.bank : bank_;

@@ -1,6 +1,7 @@
 // The lifelong-learning loop around the served model: D_T (build, grow, rebuild),
 // activation (hot swap, rollback) and the automatic llu_update trigger.
 #include <algorithm>
+#include <set>
 
 #include "olivia/server/app.hpp"
 #include "olivia/server/log.hpp"
@@ -160,7 +161,27 @@ std::optional<std::int64_t> App::maybe_queue_llu(const std::string& actor) {
     id = db_->write([&](store::Connection& c) -> std::optional<std::int64_t> {
       if (store::job_pending(c, "llu_update")) return std::nullopt;
       if (store::count_images(c, std::string("captioned")) < config_.llu_batch) return std::nullopt;
-      auto batch = store::captioned_batch(c, config_.llu_batch);
+      // When the latest llu_update failed (its quality gate, say), its batch is left out
+      // until that changes: the next update waits for |B| other captioned images instead
+      // of retrying the same batch forever. The left-out images stay captioned and join
+      // a later batch once an update succeeds.
+      std::set<std::int64_t> left_out;
+      {
+        auto st = c.prepare("SELECT state, params FROM jobs WHERE kind = 'llu_update' ORDER BY id DESC LIMIT 1");
+        if (st.step() && st.col_text(0) == "failed") {
+          const auto p = nlohmann::json::parse(st.col_text(1), nullptr, false);
+          if (p.is_object() && p.contains("image_ids") && p["image_ids"].is_array()) {
+            for (const auto& v : p["image_ids"])
+              if (v.is_number_integer()) left_out.insert(v.get<std::int64_t>());
+          }
+        }
+      }
+      auto candidates = store::captioned_batch(c, config_.llu_batch + static_cast<int>(left_out.size()));
+      std::vector<store::TrainingPair> batch;
+      for (auto& p : candidates) {
+        if (static_cast<int>(batch.size()) == config_.llu_batch) break;
+        if (!left_out.count(p.image_id)) batch.push_back(std::move(p));
+      }
       if (static_cast<int>(batch.size()) < config_.llu_batch) return std::nullopt;
       nlohmann::json ids = nlohmann::json::array();
       for (const auto& p : batch) ids.push_back(p.image_id);

@@ -9,10 +9,7 @@
 #include <random>
 
 #include "olivia/model/ops.hpp"
-
-#if OLIVIA_HAVE_PIPELINE
 #include "olivia/model/pipeline.hpp"
-#endif
 
 namespace olivia::server {
 
@@ -48,59 +45,6 @@ std::vector<BankIndex::Hit> BankIndex::top_k(const RowVec& query, int k) const {
   for (std::size_t i = 0; i < kk; ++i) out.push_back({idx[i], sims[idx[i]]});
   return out;
 }
-
-// ---- the planner ------------------------------------------------------------------
-
-class Planner {
- public:
-#if OLIVIA_HAVE_PIPELINE
-  std::shared_ptr<const model::Pipeline> pipeline;
-#endif
-};
-
-namespace {
-
-// Without a TPN/TSM: five constant-curvature candidates towards the goal, and the one
-// the retrieved caption's action words favour (right/left/stop), else the one that
-// heads at the goal. Honest placeholder until the model carries tpn.* and tsm.*.
-void geometric_plan(const PlanInput& in, const std::string& caption, PlanOutput& out) {
-  const double gx = in.goal[0], gy = in.goal[1];
-  const double dist = std::hypot(gx, gy);
-  const double bearing = std::atan2(gy, gx);
-  const double dt = 0.4;
-  const double v = std::clamp(dist / 4.0, 0.0, 1.0);
-  const std::array<double, 5> offsets = {0.6, 0.3, 0.0, -0.3, -0.6};  // rad of heading change
-  for (double off : offsets) {
-    PlanOutput::Trajectory t;
-    const double omega = std::clamp((bearing + off) / (10 * dt), -1.5, 1.5);
-    double x = 0, y = 0, phi = 0;
-    t.poses.push_back({0, 0, 0});
-    for (int i = 0; i < 10; ++i) {
-      phi += omega * dt;
-      x += v * dt * std::cos(phi);
-      y += v * dt * std::sin(phi);
-      t.poses.push_back({x, y, phi});
-    }
-    t.score = static_cast<float>(-std::abs(off));
-    out.trajectories.push_back(std::move(t));
-  }
-  std::string lower = caption;
-  std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
-  int pick = 2;
-  if (lower.find("right") != std::string::npos) pick = 3;
-  if (lower.find("left") != std::string::npos && lower.find("right") == std::string::npos) pick = 1;
-  for (std::size_t k = 0; k < out.trajectories.size(); ++k) {
-    out.trajectories[k].score = -static_cast<float>(std::abs(static_cast<int>(k) - pick));
-  }
-  out.selected = pick;
-  const bool stop = lower.find("stop") != std::string::npos || lower.find("wait") != std::string::npos;
-  const auto& p1 = out.trajectories[static_cast<std::size_t>(pick)].poses[1];
-  out.v = stop ? 0.0 : std::hypot(p1[0], p1[1]) / dt;
-  out.omega = stop ? 0.0 : p1[2] / dt;
-  out.planner = "geometric";
-}
-
-}  // namespace
 
 // ---- ServingModel -------------------------------------------------------------------
 
@@ -161,36 +105,26 @@ PlanOutput ServingModel::plan(const PlanInput& in, const BankIndex* b) const {
     }
   }
   out.t_retrieve = ms_since(t0);
-#if OLIVIA_HAVE_PIPELINE
-  if (planner && planner->pipeline) {
-    const auto& p = *planner->pipeline;
-    t0 = std::chrono::steady_clock::now();
-    model::TextBank one(embed_dim());
-    if (out.bank_index >= 0) one.add(caption, b->rows().row(out.bank_index));
-    model::PlanRequest req;
-    req.image = in.image;
-    req.lidar = in.lidar;
-    req.goal = in.goal;
-    req.bank = &one;
-    auto r = p.plan(req);
-    for (const auto& t : r.trajectories) {
-      PlanOutput::Trajectory tr;
-      for (const auto& pose : t.poses) tr.poses.push_back({pose[0], pose[1], pose[2]});
-      tr.score = t.probability;
-      out.trajectories.push_back(std::move(tr));
-    }
-    out.selected = r.selected;
-    out.v = r.command.v;
-    out.omega = r.command.omega;
-    out.t_tpn = r.timings.tpn;
-    out.t_tsm = r.timings.tsm;
-    out.planner = "pipeline";
-    return out;
+  const auto& p = *pipeline;
+  model::TextBank one(embed_dim());
+  if (out.bank_index >= 0) one.add(caption, b->rows().row(out.bank_index));
+  model::PlanRequest req;
+  req.image_embedding = &out.image_embedding;  // encoded once, above
+  req.lidar = in.lidar;
+  req.goal = in.goal;
+  req.bank = &one;
+  const model::PlanResult r = p.plan(req);
+  for (const auto& t : r.trajectories) {
+    PlanOutput::Trajectory tr;
+    for (const auto& pose : t.poses) tr.poses.push_back({pose[0], pose[1], pose[2]});
+    tr.score = t.probability;
+    out.trajectories.push_back(std::move(tr));
   }
-#endif
-  t0 = std::chrono::steady_clock::now();
-  geometric_plan(in, caption, out);
-  out.t_tpn = ms_since(t0);
+  out.selected = r.selected;
+  out.v = r.command.v;
+  out.omega = r.command.omega;
+  out.t_tpn = r.timings.tpn;
+  out.t_tsm = r.timings.tsm;
   return out;
 }
 
@@ -258,30 +192,17 @@ std::shared_ptr<const ServingModel> load_serving_model(const fs::path& dir, cons
   };
   m->config = read_json("config.json", true);
   m->card = read_json("card.json", false);
-  m->clip = model::ClipModel::load(dir);
-  if (fs::is_regular_file(dir / "merges.txt", ec)) {
-    m->tokenizer = std::make_shared<model::Tokenizer>(model::Tokenizer::from_file(dir / "merges.txt"));
-  } else {
-    m->tokenizer = std::make_shared<model::Tokenizer>(std::vector<model::BpeMerge>{});
+  if (!m->config.contains("tpn") || !m->config.contains("tsm")) {
+    throw Error(ErrorKind::kCorrupt, dir.string() + "/config.json has no tpn and tsm sections: "
+                                     "not a complete OLiVia-Nav model version (see model/README.md)");
   }
-  if (m->tokenizer->vocab_size() > static_cast<std::size_t>(m->clip->config().vocab_size)) {
-    throw Error(ErrorKind::kCorrupt, dir.string() + "/merges.txt has more tokens than the model's vocabulary");
-  }
-  m->context_length = m->clip->config().context_length;
-  if (m->config.contains("tokenizer") && m->config["tokenizer"].is_object()) {
-    m->context_length = std::min(m->context_length, m->config["tokenizer"].value("context_length", m->context_length));
-  }
-  m->preprocess.image_size = m->clip->config().image_resolution;
-  m->preprocess.filter = model::ResizeFilter::kOpenCvBicubic;  // faster; the pipeline's own config wins below
+  // One copy of the weights: the encoders and tokenizer are the pipeline's own.
+  m->pipeline = model::Pipeline::load(dir);
+  m->clip = std::shared_ptr<const model::ClipModel>(m->pipeline, &m->pipeline->clip());
+  m->tokenizer = std::shared_ptr<const model::Tokenizer>(m->pipeline, &m->pipeline->tokenizer());
+  m->context_length = m->pipeline->config().context_length;
+  m->preprocess = m->pipeline->preprocess_config();
   if (fs::is_regular_file(dir / "bank.jsonl", ec)) m->seed_captions = read_seed_captions(dir / "bank.jsonl");
-#if OLIVIA_HAVE_PIPELINE
-  if (m->config.contains("tpn") && m->config.contains("tsm")) {
-    auto planner = std::make_shared<Planner>();
-    planner->pipeline = model::Pipeline::load(dir);
-    m->preprocess = planner->pipeline->preprocess_config();
-    m->planner = planner;
-  }
-#endif
   m->bank = std::make_shared<BankIndex>(version, std::vector<BankIndex::Entry>{}, Mat(0, m->embed_dim()));
   return m;
 }

@@ -207,6 +207,13 @@ bool LluBuffer::near_duplicate(const std::vector<float>& e) const {
   return false;
 }
 
+std::optional<std::int64_t> LluBuffer::known_id(const std::string& sha256) const {
+  std::lock_guard lock(mu_);
+  const auto it = known_.find(sha256);
+  if (it == known_.end()) return std::nullopt;
+  return it->second;
+}
+
 void LluBuffer::loop() {
   lower_thread_priority();
   for (;;) {
@@ -237,7 +244,16 @@ void LluBuffer::loop() {
         img.origin = "plan";
         img.embedding = f.embedding;
         auto [id, created] = db_.write([&](store::Connection& c) { return store::insert_image(c, img); });
-        (void)id;
+        {
+          std::lock_guard lock(mu_);
+          if (known_.emplace(f.sha256, id).second) {
+            known_order_.push_back(f.sha256);
+            if (known_order_.size() > 4096) {
+              known_.erase(known_order_.front());
+              known_order_.pop_front();
+            }
+          }
+        }
         if (created) {
           ++stored_;
           recent_.push_back(std::move(f.embedding));

@@ -18,15 +18,20 @@ Response create_job(App& app, Request& req) {
   const auto j = json_body(req);
   const auto kind = str_field(j, "kind", "kind", true, 32);
   if (!store::valid_job_kind(kind)) bad_request("kind: expected llu_update, rebuild_bank or train");
-  if (kind == "train") {
-    throw HttpError(ErrorKind::kConflict,
-                    "kind: train jobs are not supported by this daemon; train with `olivia train`, then register "
-                    "and activate the version");
-  }
   nlohmann::json params = nlohmann::json::object();
   if (const auto* p = field(j, "params")) {
     if (!p->is_object()) bad_request("params: expected an object");
     params = *p;
+  }
+  if (kind == "train") {
+    if (field(params, "epochs")) int_field(params, "epochs", "params.epochs", true, 1, 1000);
+    if (field(params, "batch")) int_field(params, "batch", "params.batch", true, 2, 1024);
+    if (field(params, "max_images")) int_field(params, "max_images", "params.max_images", true, 6, 1000000);
+    if (field(params, "seed")) int_field(params, "seed", "params.seed", true, 0, INT32_MAX);
+    if (field(params, "lr")) {
+      const double lr = num_field(params, "lr", "params.lr", true);
+      if (lr < 0 || lr > 1) bad_request("params.lr: outside [0, 1]");
+    }
   }
   if (kind == "llu_update") {
     if (field(params, "steps")) int_field(params, "steps", "params.steps", true, 1, 100000);

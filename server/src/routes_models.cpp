@@ -37,7 +37,6 @@ Response get_model(App& app, Request& req) {
   auto j = model_json(*rec, m ? m->version : "");
   if (m && m->version == v) {
     j["bank_size"] = m->bank->size();
-    j["planner"] = m->has_pipeline() ? "pipeline" : "geometric";
   }
   return Response::json(j);
 }

@@ -122,6 +122,8 @@ Response plan(App& app, Request& req) {
       buffered = app.buffer().offer(std::move(f)) ? "queued" : "queue_full";
     }
   }
+  // Known only once the buffer's thread has stored the frame (a plan never waits for it).
+  const auto image_id = app.buffer().known_id(b.image.sha256);
   nlohmann::json trajs = nlohmann::json::array();
   for (const auto& t : out.trajectories) {
     nlohmann::json poses = nlohmann::json::array();
@@ -145,12 +147,11 @@ Response plan(App& app, Request& req) {
   mx.observe_stage("tsm", out.t_tsm);
   mx.observe_stage("total", total);
   return Response::json({{"model_version", m->version},
-                         {"planner", out.planner},
                          {"trajectories", trajs},
                          {"selected", out.selected},
                          {"control", {{"v", out.v}, {"omega", out.omega}}},
                          {"context", context},
-                         {"image_id", nullptr},
+                         {"image_id", image_id ? nlohmann::json(*image_id) : nlohmann::json()},
                          {"image_sha256", b.image.sha256},
                          {"buffer", buffered},
                          {"lidar_points", b.lidar.size()},

@@ -12,22 +12,28 @@
 #include <vector>
 
 #include "olivia/model/clip.hpp"
+#include "olivia/model/pipeline.hpp"
 #include "olivia/server/app.hpp"
 #include "test_support.hpp"
 
 namespace olivia::test {
 
-// A model version directory with random lite SC-CLIP weights, a byte-level
-// tokenizer (merges.txt with its header only) and a few seed captions.
+// A complete model version directory (model/README.md) with random lite weights:
+// SC-CLIP, TPN and TSM, a byte-level tokenizer (no merges) and the given seed
+// captions as its bank.jsonl. `dir` must not exist or be empty.
 inline std::filesystem::path write_lite_model(const std::filesystem::path& dir, std::uint64_t seed = 7,
                                               const std::vector<std::string>& seeds = {}) {
-  auto m = model::ClipModel::random(model::ClipConfig::preset("lite"), seed);
-  m->save(dir);
-  write_file(dir / "merges.txt", "#version: 0.2\n");
-  std::string bank;
-  for (const auto& s : seeds) bank += nlohmann::json{{"caption", s}}.dump() + "\n";
-  if (!bank.empty()) write_file(dir / "bank.jsonl", bank);
-  write_file(dir / "card.json", R"({"created_by": "test"})");
+  std::error_code ec;
+  if (std::filesystem::is_directory(dir, ec) && std::filesystem::is_empty(dir, ec)) std::filesystem::remove(dir, ec);
+  auto clip = model::ClipModel::random(model::ClipConfig::preset("lite"), seed);
+  model::PipelineConfig pc;
+  pc.tpn.embed_dim = pc.tsm.embed_dim = clip->config().embed_dim;
+  model::Tpn tpn(pc.tpn);
+  model::Tsm tsm(pc.tsm);
+  model::Rng rng(seed + 1);
+  tpn.init(rng);
+  tsm.init(rng);
+  model::write_model_version(dir, {clip.get(), &tpn, &tsm, pc, {}, nlohmann::json{{"created_by", "test"}}, seeds});
   return dir;
 }
 

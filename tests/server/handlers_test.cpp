@@ -192,10 +192,10 @@ TEST(Handlers, ActivationSwapsAtomicallyAndRollsBack) {
   EXPECT_EQ(call(*l.app, "GET", "/v1/models/..%2Fetc").status, 404);
 }
 
-TEST(Handlers, TrainJobsAreDeclaredUnsupported) {
+TEST(Handlers, JobParamsAreChecked) {
   LocalApp l;
-  auto r = call(*l.app, "POST", "/v1/jobs", R"({"kind": "train"})");
-  EXPECT_EQ(r.status, 409);
+  EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "train", "params": {"epochs": 0}})").status, 400);
+  EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "train", "params": {"batch": "big"}})").status, 400);
   EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "dance"})").status, 400);
   EXPECT_EQ(call(*l.app, "POST", "/v1/jobs", R"({"kind": "llu_update", "params": {"steps": "many"}})").status, 400);
 }

@@ -53,6 +53,51 @@ TEST(Jobs, EventsStreamProgressUntilTheJobEnds) {
   EXPECT_EQ(job["metrics"]["bank_size"], 2);
 }
 
+TEST(Jobs, TrainJobRedistilsOnEveryCuratedImage) {
+  olivia::test::TempDir models;
+  auto cfg = lite_config(models);
+  cfg.llu_batch = 1000;  // no automatic update
+  olivia::test::ServerFixture f(cfg);
+  auto c = f.client();
+  const char* what[] = {"a man walks toward the robot on the left", "two nurses talk in the middle of the hall",
+                        "a wet floor sign stands on the right", "a child runs across the corridor",
+                        "an empty hallway with a door at the end", "a queue of people waits by the desk"};
+  json up = {{"images", json::array()}};
+  for (int i = 0; i < 12; ++i) up["images"].push_back(olivia::test::b64(olivia::test::synthetic_frame(40 + i)));
+  auto imgs = json::parse(c.Post("/v1/images", up.dump(), "application/json")->body)["images"];
+  ASSERT_EQ(imgs.size(), 12u);
+  for (std::size_t i = 0; i < imgs.size(); ++i) {
+    json cap = {{"long", std::string(what[i % 6]) + ", frame " + std::to_string(i)}, {"short", what[i % 6]}};
+    auto r = c.Post(("/v1/images/" + std::to_string(imgs[i]["id"].get<int>()) + "/captions").c_str(), cap.dump(),
+                    "application/json");
+    ASSERT_EQ(r->status, 201) << r->body;
+  }
+  auto r = c.Post("/v1/jobs", R"({"kind": "train", "params": {"epochs": 3, "batch": 5, "lr": 0.0005, "seed": 3}})",
+                  "application/json");
+  ASSERT_EQ(r->status, 201) << r->body;
+  const auto id = json::parse(r->body)["id"].get<std::int64_t>();
+  const json done = wait_job(c, id, [](const json& j) { return j["state"] != "running" && j["state"] != "queued"; });
+  // 12 images: 2 held out, 10 trained on in batches of 5 for 3 epochs.
+  EXPECT_EQ(done["progress"]["step"], 6) << done.dump();
+  const json active = json::parse(c.Get("/v1/models")->body);
+  std::string active_version;
+  for (const auto& m : active["models"])
+    if (m["active"] == true) active_version = m["version"];
+  if (done["state"] == "succeeded") {
+    EXPECT_EQ(done["metrics"]["train"]["images"], 10);
+    EXPECT_EQ(done["metrics"]["held_out"]["images"], 2);
+    EXPECT_LT(done["metrics"]["held_out"]["loss_after"].get<double>(), done["metrics"]["held_out"]["loss_before"].get<double>());
+    EXPECT_EQ(active_version, "v0002");
+    const json trained = json::parse(c.Get("/v1/images?status=trained")->body);
+    EXPECT_EQ(trained["images"].size(), 10u);
+  } else {
+    // The gate said no: nothing changed, and the error says why.
+    EXPECT_EQ(done["state"], "failed");
+    EXPECT_NE(done["error"].get<std::string>().find("quality gate"), std::string::npos) << done.dump();
+    EXPECT_EQ(active_version, "v0001");
+  }
+}
+
 TEST(Jobs, CancelStopsARunningJobAtItsNextStep) {
   olivia::test::TempDir models;
   auto cfg = lite_config(models);

@@ -64,6 +64,7 @@ struct PlanRequest {
   const std::uint8_t* image_bytes = nullptr;  // encoded image ...
   std::size_t image_size = 0;
   const RgbImage* image = nullptr;            // ... or a decoded RGB image
+  const RowVec* image_embedding = nullptr;    // ... or E_I already computed (1, D), normalised
   const PointCloud* lidar = nullptr;          // robot frame, metres (nullptr: empty)
   std::array<float, 3> goal{0, 0, 0};         // x, y, phi in the robot frame
   const TextBank* bank = nullptr;             // nullptr: the version's own bank

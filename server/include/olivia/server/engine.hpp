@@ -1,5 +1,5 @@
 // The serving side of a model version: the SC-CLIP encoders, the tokenizer, the
-// planner (model/pipeline.hpp when the build has it) and the text bank D_T it
+// planner (model/pipeline.hpp) and the text bank D_T it
 // retrieves from. A ServingModel is immutable once published; the daemon swaps a
 // shared_ptr to it (ModelSlot), so in-flight plans finish on the model they began on.
 #pragma once
@@ -19,6 +19,10 @@
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
 #include "olivia/model/tokenizer.hpp"
+
+namespace olivia::model {
+class Pipeline;
+}
 
 namespace olivia::server {
 
@@ -72,10 +76,7 @@ struct PlanOutput {
   double v = 0, omega = 0;
   // milliseconds
   double t_image_encoder = 0, t_retrieve = 0, t_tpn = 0, t_tsm = 0;
-  std::string planner;  // "pipeline" or "geometric" (no TPN/TSM in this build or model)
 };
-
-class Planner;  // the pipeline, behind engine.cpp
 
 struct ServingModel {
   std::string version;
@@ -86,7 +87,7 @@ struct ServingModel {
   std::shared_ptr<const model::Tokenizer> tokenizer;
   model::PreprocessConfig preprocess;
   int context_length = 248;
-  std::shared_ptr<const Planner> planner;  // null: geometric fallback
+  std::shared_ptr<const model::Pipeline> pipeline;  // TPN, TSM, NC (and the encoders above)
   std::shared_ptr<const BankIndex> bank;   // D_T embedded with this version's F_T
   std::vector<std::string> seed_captions;  // bank.jsonl of the version directory, if any
 
@@ -99,7 +100,6 @@ struct ServingModel {
   PlanOutput plan(const PlanInput& in, const BankIndex* bank = nullptr) const;
   // A copy of this model with another bank (the bank grows; the model does not change).
   std::shared_ptr<const ServingModel> with_bank(std::shared_ptr<const BankIndex> b) const;
-  bool has_pipeline() const { return planner != nullptr; }
 };
 
 // Loads a model version directory; throws olivia::Error naming what is missing.

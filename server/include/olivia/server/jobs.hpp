@@ -12,8 +12,10 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <vector>
 
 #include "olivia/store/records.hpp"
@@ -104,6 +106,9 @@ class LluBuffer {
   Counts counts() const;
   void count_sampled_out() { ++sampled_out_; }
   std::size_t depth() const;
+  // The store id of a frame this buffer stored (the last few thousand), if any: a plan
+  // answers it as image_id without touching the database.
+  std::optional<std::int64_t> known_id(const std::string& sha256) const;
 
  private:
   void loop();
@@ -118,6 +123,8 @@ class LluBuffer {
   bool busy_ = false;
   bool stopping_ = false;
   std::deque<std::vector<float>> recent_;  // the last stored embeddings
+  std::unordered_map<std::string, std::int64_t> known_;  // sha256 -> image id (under mu_)
+  std::deque<std::string> known_order_;                  // eviction order of known_
   std::atomic<std::uint64_t> stored_{0}, duplicate_{0}, full_{0}, sampled_out_{0}, failed_{0};
   std::thread worker_;
 };

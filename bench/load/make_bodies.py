@@ -1,0 +1,48 @@
+#!/usr/bin/env python3
+"""Plan request bodies from a generated data set (olivia sim generate), for wrk.
+
+  make_bodies.py DATASET_DIR OUT_DIR [N]
+
+Writes OUT_DIR/body-NNN.json: {"image": base64 PNG, "lidar": {"format": "pcd", "data":
+base64 PCD}, "goal": {...}, "robot_id": "bench", "store": false} from the first N
+frames of DATASET_DIR/manifest.jsonl, and OUT_DIR/captions.jsonl with the frames'
+long and short captions (for the llu_update phase).
+"""
+import base64
+import json
+import os
+import sys
+
+
+def main() -> int:
+    if len(sys.argv) < 3:
+        print(__doc__, file=sys.stderr)
+        return 2
+    src, out = sys.argv[1], sys.argv[2]
+    n = int(sys.argv[3]) if len(sys.argv) > 3 else 16
+    os.makedirs(out, exist_ok=True)
+    written = 0
+    with open(os.path.join(src, "manifest.jsonl")) as f, open(os.path.join(out, "captions.jsonl"), "w") as caps:
+        for line in f:
+            if written == n:
+                break
+            m = json.loads(line)
+            with open(os.path.join(src, m["image"]), "rb") as img:
+                image = img.read()
+            with open(os.path.join(src, m["lidar"]), "rb") as pcd:
+                lidar = pcd.read()
+            gx, gy, gphi = m["goal"]
+            body = {"image": base64.b64encode(image).decode(),
+                    "lidar": {"format": "pcd", "data": base64.b64encode(lidar).decode()},
+                    "goal": {"x": gx, "y": gy, "phi": gphi}, "robot_id": "bench", "store": False}
+            with open(os.path.join(out, "body-%03d.json" % written), "w") as b:
+                json.dump(body, b)
+            caps.write(json.dumps({"image": os.path.join(src, m["image"]), "long": m["caption_long"],
+                                   "short": m["caption_short"]}) + "\n")
+            written += 1
+    print("%d bodies in %s" % (written, out))
+    return 0 if written else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+-- wrk script: POST /v1/plan with real sim frames, rotating over BODIES_DIR/body-*.json.
+-- Each thread starts at a different body. done() prints one JSON line with the rate,
+-- latency percentiles (ms) and the failures (non-2xx and socket errors).
+local dir = os.getenv("BODIES_DIR") or "bodies"
+local bodies = {}
+for i = 0, 999 do
+  local f = io.open(string.format("%s/body-%03d.json", dir, i), "rb")
+  if not f then break end
+  bodies[#bodies + 1] = f:read("*a")
+  f:close()
+end
+if #bodies == 0 then error("no bodies in " .. dir) end
+
+local counter = 0
+function setup(thread)
+  thread:set("offset", counter)
+  counter = counter + 1
+end
+
+local n = 0
+function init(args)
+  n = offset or 0
+  wrk.method = "POST"
+  wrk.headers["Content-Type"] = "application/json"
+end
+
+function request()
+  n = n + 1
+  return wrk.format(nil, "/v1/plan", nil, bodies[(n % #bodies) + 1])
+end
+
+function done(summary, latency, requests)
+  local s = summary.duration / 1e6
+  io.write(string.format(
+    '{"requests": %d, "seconds": %.2f, "rps": %.1f, "p50_ms": %.2f, "p90_ms": %.2f, "p99_ms": %.2f, ' ..
+    '"max_ms": %.2f, "non2xx": %d, "socket_errors": %d}\n',
+    summary.requests, s, summary.requests / s, latency:percentile(50) / 1000, latency:percentile(90) / 1000,
+    latency:percentile(99) / 1000, latency.max / 1000, summary.errors.status,
+    summary.errors.connect + summary.errors.read + summary.errors.write + summary.errors.timeout))
+end
