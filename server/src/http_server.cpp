@@ -94,6 +94,8 @@ struct HttpServer::Impl {
     return true;
   }
 
+  static constexpr std::size_t kMaxHeaders = 100;
+
   void dispatch(const httplib::Request& in, httplib::Response& out, const httplib::ContentReader* reader) {
     Request r = from_httplib(in);
     Response res;
@@ -155,6 +157,18 @@ struct HttpServer::Impl {
       to_httplib(r, out);
       return httplib::Server::HandlerResponse::Handled;
     }));
+    // httplib 0.11 caps each header line (8 KB) but not their number: a request with
+    // thousands of headers is answered 431 and its connection closed before routing
+    // (SECURITY.md: the headers are still read into memory first).
+    svr.set_pre_routing_handler([](const httplib::Request& in, httplib::Response& out) {
+      if (in.headers.size() <= kMaxHeaders) return httplib::Server::HandlerResponse::Unhandled;
+      auto r = error_response(431, "invalid_request",
+                              "too many header fields: " + std::to_string(in.headers.size()) + " (at most " +
+                                  std::to_string(kMaxHeaders) + ")");
+      r.headers.emplace_back("Connection", "close");
+      to_httplib(r, out);
+      return httplib::Server::HandlerResponse::Handled;
+    });
     // Without this, httplib copies e.what() into an EXCEPTION_WHAT header.
     svr.set_exception_handler([](const httplib::Request&, httplib::Response& out, std::exception_ptr ep) {
       std::string detail;
