@@ -11,6 +11,14 @@ for i = 0, 999 do
 end
 if #bodies == 0 then error("no bodies in " .. dir) end
 
+-- WRK_DELAY_MS (soak.sh): a pause before each request, for a steady low rate.
+local pause = tonumber(os.getenv("WRK_DELAY_MS") or "0")
+if pause > 0 then
+  function delay()
+    return pause
+  end
+end
+
 local counter = 0
 function setup(thread)
   thread:set("offset", counter)

@@ -15,6 +15,7 @@
 #include <pcl/io/pcd_io.h>
 
 #include <bit>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -63,6 +64,7 @@ struct PcdPrescan {
 PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) {
   PcdPrescan out;
   std::uint64_t width = 0, height = 1, points = 0;
+  std::vector<std::uint64_t> sizes, counts;
   bool saw_points = false, saw_x = false, saw_y = false, saw_z = false;
   std::size_t pos = 0;
   const std::size_t header_limit = std::min<std::size_t>(bytes.size(), 1 << 16);
@@ -75,26 +77,54 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     std::istringstream ls(line);
     std::string key;
     ls >> key;
-    if (key == "FIELDS") {
+    // PCL matches each keyword as a prefix of the first word ("POINTS9" is POINTS).
+    auto is = [&key](const char* keyword) { return key.rfind(keyword, 0) == 0; };
+    if (is("FIELDS")) {
       std::string name;
       while (ls >> name) {
         saw_x |= name == "x";
         saw_y |= name == "y";
         saw_z |= name == "z";
       }
-    } else if (key == "WIDTH") {
+    } else if (is("SIZE") || is("COUNT")) {
+      auto& list = is("SIZE") ? sizes : counts;
+      list.clear();
+      std::string tok;
+      while (ls >> tok) {
+        std::uint64_t v = 0;
+        const auto [end, ec] = std::from_chars(tok.data(), tok.data() + tok.size(), v);
+        if (ec != std::errc() || end != tok.data() + tok.size())
+          fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad " + (is("SIZE") ? "SIZE" : "COUNT"));
+        list.push_back(v);
+      }
+    } else if (is("WIDTH")) {
       if (!(ls >> width)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad WIDTH");
-    } else if (key == "HEIGHT") {
+    } else if (is("HEIGHT")) {
       if (!(ls >> height)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad HEIGHT");
-    } else if (key == "POINTS") {
+    } else if (is("POINTS")) {
       if (!(ls >> points)) fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad POINTS");
       saw_points = true;
-    } else if (key == "DATA") {
+    } else if (is("DATA")) {
       ls >> out.data;
       if (width > (1ull << 32) || height > (1ull << 32))
         fail(ErrorKind::kTooLarge, field + ": PCD header declares too many points");
       out.points = saw_points ? std::max(points, width * height) : width * height;
       out.has_xyz = saw_x && saw_y && saw_z;
+      // readHeader() allocates points x point_step bytes (SIZE x COUNT summed over the
+      // fields) before any body is read: bound that by what the input can hold. A value
+      // takes at least 2 bytes of ASCII and SIZE (at most 8) bytes of binary; LZF expands
+      // a compressed body by less than 128x.
+      std::uint64_t point_step = 0;
+      for (std::size_t i = 0; i < sizes.size(); ++i) {
+        const std::uint64_t count = i < counts.size() ? counts[i] : 1;
+        if (sizes[i] > 8 || count > (1u << 24))
+          fail(ErrorKind::kInvalidArgument, field + ": PCD header has a bad SIZE or COUNT");
+        point_step += sizes[i] * count;
+      }
+      const std::uint64_t room = std::uint64_t{bytes.size()} * (out.data == "binary_compressed" ? 128 : 8);
+      if (point_step > 0 && out.points > room / point_step)
+        fail(ErrorKind::kTooLarge, field + ": PCD header declares " + std::to_string(out.points) + " points of " +
+                                       std::to_string(point_step) + " bytes, more than the input can hold");
       return out;
     }
   }
@@ -206,6 +236,22 @@ std::size_t check_points(PointCloud& cloud, const LidarDecodeOptions& options) {
   return dropped;
 }
 
+namespace {
+// Runs one PCDReader call. PCL catches its own `const char*` errors but lets others
+// escape (std::out_of_range from a "DATA" line without a type, boost's parse errors);
+// they are the caller's bad bytes. Running out of memory stays std::bad_alloc.
+template <typename F>
+int pcl_call(F&& f, const std::string& field) {
+  try {
+    return f();
+  } catch (const std::bad_alloc&) {
+    throw;
+  } catch (const std::exception& e) {
+    fail(ErrorKind::kInvalidArgument, field + ": PCD could not be parsed (" + e.what() + ")");
+  }
+}
+}  // namespace
+
 PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options) {
   quiet_pcl();
   const PcdPrescan pre = prescan_pcd_header(bytes, options.field);
@@ -229,13 +275,20 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
   Eigen::Quaternionf orientation;
   int version = 0, data_type = 0;
   unsigned int data_idx = 0;
-  if (reader.readHeader(stream, cloud, origin, orientation, version, data_type, data_idx) < 0)
+  if (pcl_call([&] { return reader.readHeader(stream, cloud, origin, orientation, version, data_type, data_idx); },
+               options.field) < 0)
     fail(ErrorKind::kInvalidArgument, options.field + ": PCD header could not be parsed");
+  // A DATA line that ends the input without a newline leaves PCL's tellg() at -1, which
+  // it returns as the body offset; seeking there fails, and readBodyASCII() never stops
+  // reading from a failed stream (it waits for eof).
+  if (data_idx > bytes.size())
+    fail(ErrorKind::kInvalidArgument, options.field + ": PCD header does not end with a newline after DATA");
   int rc = 0;
   if (data_type == 0) {
     stream.clear();
     stream.seekg(data_idx);
-    rc = reader.readBodyASCII(stream, cloud, version);
+    if (!stream) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
+    rc = pcl_call([&] { return reader.readBodyASCII(stream, cloud, version); }, options.field);
   } else {
     const std::size_t body = bytes.size() > data_idx ? bytes.size() - data_idx : 0;
     if (data_type == 1 && body < cloud.data.size())
@@ -244,13 +297,21 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
                                             std::to_string(cloud.data.size()));
     if (data_type == 2) {
       if (body < 8) fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body is truncated");
-      std::uint32_t compressed = 0;
+      std::uint32_t compressed = 0, uncompressed = 0;
       std::memcpy(&compressed, bytes.data() + data_idx, 4);
+      std::memcpy(&uncompressed, bytes.data() + data_idx + 4, 4);
       if (body - 8 < compressed)
         fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body is truncated");
+      // PCL resizes the cloud to the stored size instead of refusing a mismatch, then
+      // unpacks WIDTH x HEIGHT points from it (a read past the buffer when it is smaller).
+      if (uncompressed != cloud.data.size())
+        fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body unpacks to " +
+                                              std::to_string(uncompressed) + " bytes, the header needs " +
+                                              std::to_string(cloud.data.size()));
     }
-    rc = reader.readBodyBinary(reinterpret_cast<const unsigned char*>(bytes.data()), cloud, version,
-                               data_type == 2, data_idx);
+    const auto* map = reinterpret_cast<const unsigned char*>(bytes.data());
+    rc = pcl_call([&] { return reader.readBodyBinary(map, cloud, version, data_type == 2, data_idx); },
+                  options.field);
   }
   if (rc < 0) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
   PointCloud out = extract_xyz(cloud, options.field);

@@ -99,6 +99,11 @@ SafetensorsFile SafetensorsFile::parse(std::string bytes, const std::string& lab
     TensorInfo ti;
     try {
       ti.dtype = v.at("dtype").get<std::string>();
+      // get<> would convert a float such as 1e30 to an integer, which is undefined.
+      for (const auto& d : v.at("shape"))
+        if (!d.is_number_integer()) throw std::runtime_error("shape entries must be integers");
+      for (const auto& o : v.at("data_offsets"))
+        if (!o.is_number_unsigned()) throw std::runtime_error("data_offsets must be non-negative integers");
       ti.shape = v.at("shape").get<std::vector<int64_t>>();
       const auto off = v.at("data_offsets").get<std::vector<uint64_t>>();
       if (off.size() != 2) throw std::runtime_error("data_offsets must have 2 entries");
@@ -107,18 +112,29 @@ SafetensorsFile SafetensorsFile::parse(std::string bytes, const std::string& lab
     } catch (const std::exception& e) {
       fail(ErrorKind::kCorrupt, label, "tensor '" + name + "': bad header entry (" + e.what() + ")");
     }
-    uint64_t numel = 1;
+    // The product of the non-zero dimensions must fit in int64 (Param's matrix shape),
+    // so the element count never wraps (a wrapped count of 0 passed the size check).
+    uint64_t extent = 1;
+    bool empty = false;
     for (int64_t d : ti.shape) {
       if (d < 0) fail(ErrorKind::kCorrupt, label, "tensor '" + name + "': negative dimension");
-      numel *= static_cast<uint64_t>(d);
+      if (d == 0) {
+        empty = true;
+        continue;
+      }
+      if (extent > static_cast<uint64_t>(INT64_MAX) / static_cast<uint64_t>(d))
+        fail(ErrorKind::kCorrupt, label, "tensor '" + name + "': shape " + shape_string(ti.shape) + " is too large");
+      extent *= static_cast<uint64_t>(d);
     }
+    const uint64_t numel = empty ? 0 : extent;
     if (ti.begin > ti.end || ti.end > data_size)
       fail(ErrorKind::kCorrupt, label,
            "tensor '" + name + "': data offsets [" + std::to_string(ti.begin) + ", " +
                std::to_string(ti.end) + ") out of range (data section is " +
                std::to_string(data_size) + " bytes; truncated file?)");
     const size_t es = dtype_size(ti.dtype);
-    if (es != 0 && numel * es != ti.end - ti.begin)
+    const uint64_t nbytes = ti.end - ti.begin;
+    if (es != 0 && (nbytes % es != 0 || numel != nbytes / es))
       fail(ErrorKind::kCorrupt, label,
            "tensor '" + name + "': " + std::to_string(ti.end - ti.begin) + " bytes for shape " +
                shape_string(ti.shape) + " of " + ti.dtype);
@@ -149,7 +165,7 @@ std::vector<float> SafetensorsFile::read_floats(const std::string& name) const {
   std::vector<float> out;
   if (ti.dtype == "F32") {
     out.resize(nbytes / 4);
-    std::memcpy(out.data(), p, nbytes);
+    if (nbytes > 0) std::memcpy(out.data(), p, nbytes);  // an empty vector's data() may be null
   } else if (ti.dtype == "F16" || ti.dtype == "BF16") {
     out.resize(nbytes / 2);
     const bool half = ti.dtype == "F16";
@@ -167,6 +183,9 @@ std::vector<float> SafetensorsFile::read_floats(const std::string& name) const {
 
 void SafetensorsFile::read_into(const std::string& name, Param& p) const {
   const TensorInfo& ti = info(name);
+  // The data first: an unsupported dtype is refused before its (unchecked) shape is
+  // allocated; for the others the shape was checked against the data's size.
+  std::vector<float> v = read_floats(name);
   const bool adopt = p.shape.empty() && p.value.size() == 0;
   const bool both_scalar = p.shape.size() <= 1 && ti.shape.size() <= 1 && p.value.size() == 1 &&
                            (ti.shape.empty() || ti.shape[0] == 1);
@@ -177,7 +196,6 @@ void SafetensorsFile::read_into(const std::string& name, Param& p) const {
          "tensor '" + name + "' has shape " + shape_string(ti.shape) + ", expected " +
              shape_string(p.shape));
   }
-  std::vector<float> v = read_floats(name);
   if (static_cast<Eigen::Index>(v.size()) != p.value.size())
     fail(ErrorKind::kInvalidArgument, label_, "tensor '" + name + "': element count mismatch");
   std::copy(v.begin(), v.end(), p.value.data());

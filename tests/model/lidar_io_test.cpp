@@ -117,6 +117,56 @@ TEST(LidarIo, PcdErrors) {
   EXPECT_EQ(kind_of([&] { decode_pcd(huge); }), ErrorKind::kTooLarge);
 }
 
+// Found by tests/fuzz/lidar_fuzz: a binary_compressed body whose stored sizes are zero
+// made PCL unpack 12 points from an empty buffer (a SEGV); a stored size above the
+// header's let PCL allocate up to 4 GiB.
+TEST(LidarIo, PcdCompressedSizeMustMatchTheHeader) {
+  const std::string good = encode_pcd(sample_cloud(12), PcdEncoding::kBinaryCompressed);
+  const std::size_t body = good.find("DATA binary_compressed\n") + 23;
+  ASSERT_LT(body + 8, good.size());
+  std::string zero = good;
+  zero.replace(body, 8, std::string(8, '\0'));  // compressed and uncompressed size 0
+  EXPECT_EQ(kind_of([&] { decode_pcd(zero); }), ErrorKind::kInvalidArgument);
+  std::string big = good;
+  big.replace(body + 4, 4, std::string("\xff\xff\xff\x7f", 4));  // unpacks to 2 GiB
+  EXPECT_EQ(kind_of([&] { decode_pcd(big); }), ErrorKind::kInvalidArgument);
+  EXPECT_NE(message_of([&] { decode_pcd(big); }).find("the header needs 144"), std::string::npos);
+}
+
+// Found by tests/fuzz/lidar_fuzz: without a newline after DATA, PCL reports the body at
+// offset 2^32 - 1 and its ASCII reader looped forever on the failed seek.
+TEST(LidarIo, PcdDataLineWithoutNewlineIsRejected) {
+  const std::string pcd =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii";
+  EXPECT_EQ(kind_of([&] { decode_pcd(pcd); }), ErrorKind::kInvalidArgument);
+  EXPECT_EQ(kind_of([&] { decode_lidar(pcd); }), ErrorKind::kInvalidArgument);
+}
+
+// Found by tests/fuzz/lidar_fuzz: a "DATA" line without its type made PCL's header
+// reader throw std::out_of_range, which escaped as a non-olivia error.
+TEST(LidarIo, PclExceptionsBecomeModelErrors) {
+  const std::string pcd = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                          "POINTS 1\nDATA_\nDATA ascii\n1 2 3\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(pcd); }), ErrorKind::kInvalidArgument);
+}
+
+// Found by tests/fuzz/lidar_fuzz: PCL sized the cloud from SIZE x COUNT before reading
+// the body, so a SIZE too large for an integer (read by PCL as 2^31 - 1) made it
+// allocate 24 GiB for 12 points.
+TEST(LidarIo, PcdSizeAndCountAreBoundedByTheInput) {
+  const std::string head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 ";
+  const std::string tail = "\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 12\nHEIGHT 1\nPOINTS 12\nDATA ascii\n1 2 3\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(head + "4222222222222222222222222" + tail); }), ErrorKind::kInvalidArgument);
+  EXPECT_EQ(kind_of([&] { decode_pcd(head + "4x" + tail); }), ErrorKind::kInvalidArgument);
+  const std::string many = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1000000\nWIDTH 12\n"
+                           "HEIGHT 1\nPOINTS 12\nDATA binary\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(many); }), ErrorKind::kTooLarge);
+  // PCL reads "POINTS9..." as POINTS: the pre-scan must see the same keywords.
+  const std::string prefixed = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\n"
+                               "HEIGHT 1\nPOINTSX 99999999999\nDATA binary\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(prefixed); }), ErrorKind::kTooLarge);
+}
+
 TEST(LidarIo, XyzF32DecodesAndRejectsBadLength) {
   const auto c = sample_cloud(10);
   expect_same(c, decode_xyz_f32(encode_xyz_f32(c)));

@@ -87,6 +87,27 @@ TEST(Safetensors, ErrorsNameTheTensor) {
   expect_error([&] { om::SafetensorsFile::load(dir / "nope.safetensors"); }, ErrorKind::kIo, "nope");
 }
 
+// Found by tests/fuzz/safetensors_fuzz: a float dimension (1e33) was converted to int64
+// (undefined behaviour); a shape whose element count wraps to 0 passed the size check,
+// and reading it allocated 2^64 elements. Both are corrupt headers.
+TEST(Safetensors, ShapesMustBeIntegersThatFit) {
+  expect_error([] { om::SafetensorsFile::parse(header_file(R"({"w":{"dtype":"F32","shape":[2,7.7e33],"data_offsets":[0,8]}})",
+                                                           std::string(8, '\0')), "f"); },
+               ErrorKind::kCorrupt, "shape entries must be integers");
+  expect_error([] { om::SafetensorsFile::parse(header_file(R"({"w":{"dtype":"F32","shape":[2],"data_offsets":[0,8.5]}})",
+                                                           std::string(8, '\0')), "f"); },
+               ErrorKind::kCorrupt, "data_offsets");
+  expect_error([] { om::SafetensorsFile::parse(header_file(R"({"w":{"dtype":"F32","shape":[4294967296,4294967296],"data_offsets":[0,0]}})", ""), "f"); },
+               ErrorKind::kCorrupt, "too large");
+  // An unknown dtype has no size check: read_into refuses it before allocating the shape.
+  auto u = om::SafetensorsFile::parse(header_file(R"({"t":{"dtype":"F13","shape":[6,44967296,4294967296],"data_offsets":[0,0]}})", ""), "f");
+  om::Param p;
+  expect_error([&] { u.read_into("t", p); }, ErrorKind::kUnsupported, "F13");
+  // A zero dimension still makes an empty tensor.
+  auto f = om::SafetensorsFile::parse(header_file(R"({"w":{"dtype":"F32","shape":[3,0],"data_offsets":[0,0]}})", ""), "f");
+  EXPECT_TRUE(f.read_floats("w").empty());
+}
+
 TEST(Safetensors, MalformedAndTruncatedFiles) {
   expect_error([] { om::SafetensorsFile::parse("abc", "f"); }, ErrorKind::kCorrupt, "truncated");
   std::string big = header_file("{}", "");
