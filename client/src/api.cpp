@@ -210,7 +210,7 @@ Model Api::get_model(const std::string& version) {
 Model Api::activate_model(const std::string& version) {
   auto j = client_.post_json("/v1/models/" + url_encode(version) + "/activate", json::object());
   const json& m = unwrap(j, "model");
-  if (m.is_object() && m.contains("version")) return Model::from_json(m);
+  if (m.is_object() && m.contains("version") && m.contains("created_at")) return Model::from_json(m);
   return get_model(version);  // the answer was only a status: read the model back
 }
 

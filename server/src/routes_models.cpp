@@ -45,9 +45,13 @@ Response activate(App& app, Request& req) {
   const auto v = version_param(req);
   const auto before = app.model().get();
   auto m = app.activate_version(v, req.actor);
-  return Response::json({{"version", m->version}, {"active", true},
-                         {"previous", before ? nlohmann::json(before->version) : nlohmann::json()},
-                         {"bank_size", m->bank->size()}});
+  // The whole model record (as GET /v1/models/{version} answers), plus what changed.
+  auto rec = app.db().read([&](store::Connection& c) { return store::get_model(c, m->version); });
+  nlohmann::json j = rec ? model_json(*rec, m->version) : nlohmann::json{{"version", m->version}};
+  j["active"] = true;
+  j["previous"] = before ? nlohmann::json(before->version) : nlohmann::json();
+  j["bank_size"] = m->bank->size();
+  return Response::json(j);
 }
 
 Response list_tokens(App& app, Request&) {
