@@ -233,7 +233,7 @@ OLIVIA_CLI_COMMAND(
     "             [--resume] [--keep-checkpoints]\n"
     "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
     "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages. Checkpoints per\n"
-    "epoch in MODEL_DIR/checkpoints/ (--resume continues; optimiser moments restart). --zero trains\n"
+    "epoch in MODEL_DIR/checkpoints/ with the AdamW moments (--resume continues where it stopped). --zero trains\n"
     "an ablation with that input zeroed (recorded in config.json and used at inference).",
     run_train);
 

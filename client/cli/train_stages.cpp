@@ -55,9 +55,11 @@ nlohmann::json run_stage(const std::string& name, const ParamList& params, std::
     if (fs::exists(last)) model::SafetensorsFile::load(last).read_all(params);
     std::cerr << name << ": resuming after epoch " << st["epoch"].get<int>() << "\n";
   }
+  const fs::path moments = ctx.checkpoints / (name + ".adamw.safetensors");
   const int bs = std::max(1, o.batch);
   const int per_epoch = static_cast<int>((train.size() + bs - 1) / bs);
   model::AdamW opt({o.lr, 0.9f, 0.999f, 1e-8f, o.weight_decay});
+  if (ctx.resume && st["epoch"].get<int>() >= 0 && fs::exists(moments)) opt.restore_state(moments, params);
   model::CosineSchedule sched;
   sched.base_lr = o.lr;
   sched.min_lr = o.lr * 0.05f;
@@ -99,6 +101,7 @@ nlohmann::json run_stage(const std::string& name, const ParamList& params, std::
     st["history"].push_back({{"epoch", epoch}, {"train", sum / per_epoch}, {"val", val}});
     st["epoch"] = epoch;
     model::write_safetensors(last, params);
+    opt.save_state(moments, params);
     if (stop.improved()) {
       model::write_safetensors(best, params);
       st["best"] = val;

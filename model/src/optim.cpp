@@ -1,6 +1,9 @@
 // AdamW, cosine schedule with warm-up, gradient clipping, early stopping.
 #include "olivia/model/optim.hpp"
 
+#include "olivia/model/error.hpp"
+#include "olivia/model/safetensors.hpp"
+
 #include <cmath>
 
 namespace olivia::model {
@@ -27,6 +30,44 @@ void AdamW::step(const ParamList& params, float lr) {
     st.m = config_.beta1 * st.m + (1.0f - config_.beta1) * p.grad;
     st.v = config_.beta2 * st.v + (1.0f - config_.beta2) * p.grad.cwiseProduct(p.grad);
     p.value.array() -= step_size * st.m.array() / (st.v.array().sqrt() / bc2_sqrt + config_.eps);
+  }
+}
+
+void AdamW::save_state(const std::filesystem::path& path, const ParamList& params) const {
+  std::vector<Param> store;
+  store.reserve(2 * params.size());
+  ParamList out;
+  for (const auto& np : params) {
+    const auto it = state_.find(np.param);
+    if (it == state_.end() || it->second.m.size() == 0) continue;
+    for (const auto* which : {&it->second.m, &it->second.v}) {
+      Param p(np.param->shape);
+      p.value = *which;
+      store.push_back(std::move(p));
+    }
+  }
+  std::size_t k = 0;
+  for (const auto& np : params) {
+    const auto it = state_.find(np.param);
+    if (it == state_.end() || it->second.m.size() == 0) continue;
+    out.push_back({"adamw.m." + np.name, &store[k++]});
+    out.push_back({"adamw.v." + np.name, &store[k++]});
+  }
+  write_safetensors(path, out, {{"adamw.t", std::to_string(t_)}});
+}
+
+void AdamW::restore_state(const std::filesystem::path& path, const ParamList& params) {
+  const SafetensorsFile f = SafetensorsFile::load(path);
+  const auto t = f.metadata().find("adamw.t");
+  if (t == f.metadata().end()) throw ModelError(ErrorKind::kCorrupt, path.string() + ": no adamw.t");
+  t_ = std::stoll(t->second);
+  state_.clear();
+  for (const auto& np : params) {
+    if (!f.contains("adamw.m." + np.name)) continue;
+    Param m(np.param->shape), v(np.param->shape);
+    f.read_into("adamw.m." + np.name, m);
+    f.read_into("adamw.v." + np.name, v);
+    state_[np.param] = {std::move(m.value), std::move(v.value)};
   }
 }
 

@@ -2,6 +2,8 @@
 #include "olivia/model/optim.hpp"
 
 #include <cmath>
+#include <filesystem>
+#include <unistd.h>
 
 #include <gtest/gtest.h>
 
@@ -52,6 +54,51 @@ TEST(AdamW, SkipsFrozenAndMinimisesQuadratic) {
   }
   EXPECT_LT(a.value.norm(), 0.05);
   EXPECT_EQ(frozen.value(0, 0), 5.0f);
+}
+
+TEST(AdamW, SavedMomentsResumeExactlyWhereTheRunStopped) {
+  auto make = [] {
+    om::Param p({2, 3});
+    for (int i = 0; i < 6; ++i) p.value.data()[i] = 0.1f * static_cast<float>(i) - 0.2f;
+    return p;
+  };
+  auto grad = [](om::Param& p, int step) {
+    for (int i = 0; i < 6; ++i) p.grad.data()[i] = std::sin(0.7f * static_cast<float>(i + step)) + p.value.data()[i];
+  };
+  om::Param a = make(), b = make();
+  om::ParamList pa{{"w", &a}}, pb{{"w", &b}};
+  om::AdamW oa({0.05f, 0.9f, 0.999f, 1e-8f, 0.01f}), ob({0.05f, 0.9f, 0.999f, 1e-8f, 0.01f});
+  for (int s = 0; s < 3; ++s) {
+    grad(a, s);
+    oa.step(pa);
+  }
+  const auto path = std::filesystem::temp_directory_path() / ("olivia_adamw_" + std::to_string(::getpid()) + ".safetensors");
+  oa.save_state(path, pa);
+  b.value = a.value;  // the weights come from the model checkpoint
+  ob.restore_state(path, pb);
+  std::filesystem::remove(path);
+  EXPECT_EQ(ob.steps(), 3);
+  for (int s = 3; s < 6; ++s) {
+    grad(a, s);
+    grad(b, s);
+    oa.step(pa);
+    ob.step(pb);
+  }
+  EXPECT_EQ((a.value - b.value).cwiseAbs().maxCoeff(), 0.0f);
+  // Restarted moments (the old behaviour) would not match.
+  om::Param c = make();
+  om::ParamList pc{{"w", &c}};
+  om::AdamW oc({0.05f, 0.9f, 0.999f, 1e-8f, 0.01f});
+  for (int s = 0; s < 3; ++s) {
+    grad(c, s);
+    oc.step(pc);
+  }
+  om::AdamW fresh({0.05f, 0.9f, 0.999f, 1e-8f, 0.01f});
+  for (int s = 3; s < 6; ++s) {
+    grad(c, s);
+    fresh.step(pc);
+  }
+  EXPECT_GT((a.value - c.value).cwiseAbs().maxCoeff(), 1e-4f);
 }
 
 TEST(CosineSchedule, WarmupThenCosine) {

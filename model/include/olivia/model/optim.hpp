@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <filesystem>
 #include <unordered_map>
 
 #include "olivia/model/tensor.hpp"
@@ -27,6 +28,12 @@ class AdamW {
   // (pass the scheduler's value). Does not zero the grads.
   void step(const ParamList& params, float lr = -1.0f);
   int64_t steps() const { return t_; }
+  // The moments of every parameter in `params` (that has taken a step) as
+  // "adamw.m.<name>" / "adamw.v.<name>" tensors and the step count as metadata
+  // "adamw.t", for a resumable checkpoint; restore_state reads them back (a
+  // parameter without moments in the file starts from zero, as on its first step).
+  void save_state(const std::filesystem::path& path, const ParamList& params) const;
+  void restore_state(const std::filesystem::path& path, const ParamList& params);
   const AdamWConfig& config() const { return config_; }
 
  private:
