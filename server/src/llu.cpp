@@ -68,6 +68,14 @@ PairSet subset(const PairSet& s, const std::vector<int>& idx) {
   return out;
 }
 
+// AdamW without weight decay: a fine-tuning step must not pull the weights to zero.
+model::AdamW fine_tuner(float lr) {
+  model::AdamWConfig oc;
+  oc.lr = lr;
+  oc.weight_decay = 0.0f;
+  return model::AdamW(oc);
+}
+
 struct Retrieval {
   double top1 = 0;  // image -> text, among the set's own captions
   double loss = 0;  // Eq. 4, mean
@@ -250,10 +258,7 @@ void App::register_job_handlers() {
 
     const int steps = params.value("steps", config_.llu_steps);
     const float lr = static_cast<float>(params.value("lr", config_.llu_lr));
-    model::AdamWConfig oc;
-    oc.lr = lr;
-    oc.weight_decay = 0.0f;
-    model::AdamW opt(oc);
+    model::AdamW opt = fine_tuner(lr);
     model::ParamList ps = clip->parameters();
     const float logit_scale = clip->logit_scale.value(0, 0);
     double loss = 0;
@@ -330,10 +335,7 @@ void App::register_job_handlers() {
     const int epochs = params.value("epochs", 2);
     const int bs = std::max(2, params.value("batch", 32));
     const float lr = static_cast<float>(params.value("lr", config_.llu_lr));
-    model::AdamWConfig oc;
-    oc.lr = lr;
-    oc.weight_decay = 0.0f;
-    model::AdamW opt(oc);
+    model::AdamW opt = fine_tuner(lr);
     model::ParamList ps = clip->parameters();
     model::ScClipLossConfig lc;
     lc.label_smoothing = 0.1f;

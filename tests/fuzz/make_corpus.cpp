@@ -5,6 +5,7 @@
 //   cmake --build --preset fuzz --target fuzz_make_corpus
 //   build/fuzz/tests/fuzz/fuzz_make_corpus tests/fuzz/corpus
 // Each seed of the lidar and image harnesses starts with the harness's flag byte.
+#include "fuzz_util.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/safetensors.hpp"
 #include "olivia/model/tensor.hpp"
@@ -24,6 +25,7 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace m = olivia::model;
+using olivia::fuzz::base64;
 
 fs::path g_root;
 
@@ -33,23 +35,6 @@ void put(const std::string& harness, const std::string& name, const std::string&
   std::ofstream(dir / name, std::ios::binary) << bytes;
 }
 
-std::string base64(const std::string& in) {
-  static const char* t = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  std::uint32_t acc = 0;
-  int bits = 0;
-  for (unsigned char c : in) {
-    acc = (acc << 8) | c;
-    bits += 8;
-    while (bits >= 6) {
-      bits -= 6;
-      out.push_back(t[(acc >> bits) & 63]);
-    }
-  }
-  if (bits > 0) out.push_back(t[(acc << (6 - bits)) & 63]);
-  while (out.size() % 4) out.push_back('=');
-  return out;
-}
 
 m::PointCloud ring(int n) {
   m::PointCloud c;

@@ -13,6 +13,7 @@
 //
 // The project headers come first (httplib's <resolv.h> `_res` macro breaks Eigen); this
 // file includes no httplib header at all.
+#include "fuzz_util.hpp"
 #include "olivia/model/clip.hpp"
 #include "olivia/model/pipeline.hpp"
 #include "olivia/server/app.hpp"
@@ -34,6 +35,7 @@
 namespace {
 
 namespace fs = std::filesystem;
+using olivia::fuzz::base64;
 using olivia::server::App;
 using olivia::server::Request;
 using olivia::server::Response;
@@ -109,23 +111,6 @@ std::string tiny_png(int w, int h) {
   return png;
 }
 
-std::string base64(const std::string& in) {
-  static const char* t = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  std::uint32_t acc = 0;
-  int bits = 0;
-  for (unsigned char c : in) {
-    acc = (acc << 8) | c;
-    bits += 8;
-    while (bits >= 6) {
-      bits -= 6;
-      out.push_back(t[(acc >> bits) & 63]);
-    }
-  }
-  if (bits > 0) out.push_back(t[(acc << (6 - bits)) & 63]);
-  while (out.size() % 4) out.push_back('=');
-  return out;
-}
 
 Response call(App& app, const char* method, const char* path, std::string body, const char* content_type) {
   Request r;
