@@ -98,6 +98,51 @@ TEST(Jobs, TrainJobRedistilsOnEveryCuratedImage) {
   }
 }
 
+TEST(Jobs, AFailedBatchIsLeftOutOfTheNextAutomaticUpdate) {
+  olivia::test::TempDir models;
+  auto cfg = lite_config(models);
+  cfg.llu_batch = 3;
+  cfg.llu_steps = 2;
+  cfg.llu_lr = 0.0;  // the weights cannot move, so the gate (batch loss must fall) says no
+  olivia::test::ServerFixture f(cfg);
+  auto c = f.client();
+  auto caption = [&](int first) {
+    json up = {{"images", json::array()}};
+    for (int i = 0; i < 3; ++i) up["images"].push_back(olivia::test::b64(olivia::test::synthetic_frame(first + i)));
+    std::vector<std::int64_t> ids;
+    const json uploaded = json::parse(c.Post("/v1/images", up.dump(), "application/json")->body);
+    for (const auto& img : uploaded["images"]) {
+      ids.push_back(img["id"].get<std::int64_t>());
+      auto r = c.Post(("/v1/images/" + std::to_string(ids.back()) + "/captions").c_str(),
+                      R"({"long": "a man walks toward the robot, keep right", "short": "keep right"})", "application/json");
+      EXPECT_EQ(r->status, 201) << r->body;
+    }
+    return ids;
+  };
+  auto llu_jobs = [&] { return json::parse(c.Get("/v1/jobs?kind=llu_update")->body)["jobs"]; };
+  auto wait_jobs = [&](std::size_t n) {
+    for (int i = 0; i < 200 && llu_jobs().size() < n; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    return llu_jobs();
+  };
+  const auto first = caption(70);
+  ASSERT_EQ(wait_jobs(1).size(), 1u);  // |B| captioned images queue one by themselves
+  const auto id1 = llu_jobs()[0]["id"].get<std::int64_t>();
+  const json failed = wait_job(c, id1, [](const json& j) { return j["state"] == "failed"; });
+  EXPECT_NE(failed["error"].get<std::string>().find("quality gate"), std::string::npos) << failed.dump();
+  // Another caption change does not retry the same batch.
+  c.Post(("/v1/images/" + std::to_string(first[0]) + "/captions").c_str(),
+         R"({"long": "a man walks toward the robot, keep to the right", "short": "keep right"})", "application/json");
+  EXPECT_EQ(llu_jobs().size(), 1u);
+  // |B| other captioned images do queue the next one, on those images.
+  const auto second = caption(80);
+  const auto jobs = wait_jobs(2);
+  ASSERT_EQ(jobs.size(), 2u) << jobs.dump();
+  const json next = jobs[0]["id"] == id1 ? jobs[1] : jobs[0];
+  std::vector<std::int64_t> got;
+  for (const auto& v : next["params"]["image_ids"]) got.push_back(v.get<std::int64_t>());
+  EXPECT_EQ(got, second);
+}
+
 TEST(Jobs, CancelStopsARunningJobAtItsNextStep) {
   olivia::test::TempDir models;
   auto cfg = lite_config(models);
