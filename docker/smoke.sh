@@ -92,7 +92,9 @@ desc="the daemon runs as a non-root user"
 check test "$("$CONTAINER" exec "$name" id -u)" != 0
 
 # 4. one plan request, when the route exists
-if curl -sf "$base/v1/openapi.json" | grep -q '"/v1/plan"'; then
+# (into a file first: `curl | grep -q` fails under pipefail when grep stops reading early)
+curl -sf "$base/v1/openapi.json" -o "$work/openapi.json" || true
+if grep -q '"/v1/plan"' "$work/openapi.json" 2>/dev/null; then
   python3 - "$work" <<'PY'
 import base64, json, struct, sys, zlib
 w, h = 96, 72
