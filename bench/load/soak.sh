@@ -35,7 +35,7 @@ t0=$(date +%s)
 while kill -0 "$WRK" 2>/dev/null; do
   rss=$(awk '/VmRSS/ {print $2}' "/proc/$DAEMON/status")
   fds=$(ls "/proc/$DAEMON/fd" | wc -l)
-  plans=$(curl -fs "$URL/metrics" | awk '/^olivia_http_requests_total/ && /v1\/plan/ {s += $2} END {print s + 0}')
+  plans=$(curl -fs "$URL/metrics" | awk '/^olivia_http_requests_total/ && /route="plan"/ {s += $2} END {print s + 0}')
   echo "$(( $(date +%s) - t0 )),$rss,$fds,$plans"
   sleep "$SAMPLE"
 done | tee "$W/samples.csv"
