@@ -121,7 +121,7 @@ struct CaptionPatch {
 
 struct ImportLine {
   int line = 0;
-  std::string status;  // what the server says: created, exists, error, ...
+  std::string status;  // the caption's status as the server reports it (pending, accepted, rejected); a failed line has `error` set
   std::optional<std::int64_t> caption_id;
   std::string error;
   nlohmann::json raw;
