@@ -121,7 +121,9 @@ struct CaptionPatch {
 
 struct ImportLine {
   int line = 0;
-  std::string status;  // the caption's status as the server reports it (pending, accepted, rejected); a failed line has `error` set
+  // The caption's status as the server reports it (pending, accepted, rejected);
+  // a failed line has `error` set.
+  std::string status;
   std::optional<std::int64_t> caption_id;
   std::string error;
   nlohmann::json raw;
