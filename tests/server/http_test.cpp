@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "daemon_helpers.hpp"
+#include "raw_socket.hpp"
 #include "server_fixture.hpp"
 
 namespace olivia::server {
@@ -27,29 +28,7 @@ void expect_error_json(const httplib::Result& res, int status, const std::string
   EXPECT_EQ(res->get_header_value("Content-Type"), "application/json");
 }
 
-// A raw request over a socket; returns everything the server sent.
-std::string raw_request(int port, const std::string& bytes) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return "";
-  }
-  ::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
-  // No half-close: httplib drops a response to a half-closed socket. Read until the
-  // server closes, or 1 s of silence (an error answer may keep the connection alive).
-  timeval tv{1, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  std::string out;
-  char buf[4096];
-  ssize_t n;
-  while ((n = ::recv(fd, buf, sizeof buf, 0)) > 0) out.append(buf, static_cast<std::size_t>(n));
-  ::close(fd);
-  return out;
-}
+using olivia::test::raw_request;
 
 ServerConfig with_model_dir(const std::filesystem::path& dir) {
   olivia::test::write_lite_model(dir);

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "process.hpp"
+#include "raw_socket.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -57,36 +58,7 @@ struct Daemon {
   }
 };
 
-std::string raw_request(int port, const std::string& bytes) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<std::uint16_t>(port));
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    ::close(fd);
-    return "";
-  }
-  std::size_t off = 0;
-  while (off < bytes.size()) {
-    const auto n = ::send(fd, bytes.data() + off, bytes.size() - off, MSG_NOSIGNAL);
-    if (n <= 0) break;
-    off += static_cast<std::size_t>(n);
-  }
-  // No shutdown(SHUT_WR): the answer comes on a connection that stays open (keep-alive);
-  // read until a short quiet spell once the first bytes came.
-  std::string out;
-  char buf[4096];
-  timeval tv{5, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) {
-    out.append(buf, static_cast<std::size_t>(n));
-    timeval quiet{0, 300000};
-    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &quiet, sizeof quiet);
-  }
-  ::close(fd);
-  return out;
-}
+using olivia::test::raw_request;
 
 TEST(Security, TokensNeverReachTheLog) {
   Daemon d;
