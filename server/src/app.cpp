@@ -1,5 +1,6 @@
 #include "olivia/server/app.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
@@ -110,25 +111,29 @@ fs::path App::models_dir() const { return fs::path(config_.data_dir) / "models";
 
 AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wait) {
   std::unique_lock lock(mu_);
-  if (running_ < running_max_) {
+  if (running_ < running_max_ && queue_.empty()) {
     ++running_;
     return Ticket(this);
   }
-  if (waiting_ >= queue_max_) return Ticket(nullptr);
-  ++waiting_;
-  const bool got = cv_.wait_for(lock, max_wait, [&] { return running_ < running_max_; });
-  --waiting_;
-  if (!got) return Ticket(nullptr);
-  ++running_;
-  return Ticket(this);
+  if (static_cast<int>(queue_.size()) >= queue_max_) return Ticket(nullptr);
+  Waiter me;
+  queue_.push_back(&me);
+  // release() hands its slot over (running_ unchanged) and sets `granted`.
+  if (me.cv.wait_for(lock, max_wait, [&] { return me.granted; })) return Ticket(this);
+  queue_.erase(std::find(queue_.begin(), queue_.end(), &me));
+  return Ticket(nullptr);
 }
 
 void AdmissionGate::release() {
-  {
-    std::lock_guard lock(mu_);
+  std::lock_guard lock(mu_);
+  if (queue_.empty()) {
     --running_;
+    return;
   }
-  cv_.notify_one();
+  Waiter* next = queue_.front();
+  queue_.pop_front();
+  next->granted = true;
+  next->cv.notify_one();  // under the lock: `next` lives on its thread's stack until it wakes
 }
 
 int AdmissionGate::running() const {
@@ -138,7 +143,7 @@ int AdmissionGate::running() const {
 
 int AdmissionGate::waiting() const {
   std::lock_guard lock(mu_);
-  return waiting_;
+  return static_cast<int>(queue_.size());
 }
 
 fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {

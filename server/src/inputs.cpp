@@ -1,9 +1,12 @@
 #include "inputs.hpp"
 
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "olivia/server/auth.hpp"
+#include "olivia/server/json_parse.hpp"
 
 namespace olivia::server {
 
@@ -15,7 +18,7 @@ nlohmann::json json_body(const Request& req) {
     throw HttpError(ErrorKind::kUnsupported, "body: expected application/json, got " + base);
   }
   if (req.body.empty()) bad_request("body: empty; expected a JSON object");
-  auto j = nlohmann::json::parse(req.body, nullptr, false);
+  auto j = parse_json(req.body);
   if (j.is_discarded()) bad_request("body: malformed JSON");
   if (!j.is_object()) bad_request("body: expected a JSON object");
   return j;
@@ -76,16 +79,27 @@ bool bool_field(const nlohmann::json& obj, const char* key, const std::string& n
 }
 
 namespace {
-int b64_value(unsigned char c) {
-  if (c >= 'A' && c <= 'Z') return c - 'A';
-  if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-  if (c >= '0' && c <= '9') return c - '0' + 52;
-  if (c == '+' || c == '-') return 62;
-  if (c == '/' || c == '_') return 63;
-  return -1;
+// Each byte's base64 value: 0..63 for the standard and the URL-safe alphabets,
+// kB64Space for the whitespace a line-wrapped encoder leaves, kB64Pad for '=',
+// kB64Bad for anything else.
+constexpr std::uint8_t kB64Space = 64, kB64Pad = 65, kB64Bad = 255;
+constexpr std::array<std::uint8_t, 256> make_b64_table() {
+  std::array<std::uint8_t, 256> t{};
+  for (auto& v : t) v = kB64Bad;
+  for (int c = 'A'; c <= 'Z'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - 'A');
+  for (int c = 'a'; c <= 'z'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - 'a' + 26);
+  for (int c = '0'; c <= '9'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - '0' + 52);
+  t['+'] = t['-'] = 62;
+  t['/'] = t['_'] = 63;
+  t['\n'] = t['\r'] = t[' '] = t['\t'] = kB64Space;
+  t['='] = kB64Pad;
+  return t;
 }
+constexpr auto kB64 = make_b64_table();
 }  // namespace
 
+// Plan bodies carry ~100 KB of base64: whole quads of alphabet characters take a
+// branch-light fast path; padding, whitespace and errors go through the general loop.
 std::string base64_decode(const std::string& in, const std::string& name) {
   std::size_t start = 0;
   // Tolerate a data URL prefix ("data:image/png;base64,").
@@ -94,28 +108,41 @@ std::string base64_decode(const std::string& in, const std::string& name) {
     if (comma == std::string::npos) bad_request(name + ": a data URL without ','");
     start = comma + 1;
   }
-  std::string out;
-  out.reserve(in.size() * 3 / 4);
+  const auto* s = reinterpret_cast<const unsigned char*>(in.data());
+  const std::size_t n = in.size();
+  std::string out((n - start) / 4 * 3 + 3, '\0');
+  auto* o = reinterpret_cast<unsigned char*>(out.data());
+  std::size_t w = 0, i = start;
+  while (i + 4 <= n) {
+    const std::uint32_t a = kB64[s[i]], b = kB64[s[i + 1]], c = kB64[s[i + 2]], d = kB64[s[i + 3]];
+    if ((a | b | c | d) >= 64) break;
+    const std::uint32_t v = (a << 18) | (b << 12) | (c << 6) | d;
+    o[w] = static_cast<unsigned char>(v >> 16);
+    o[w + 1] = static_cast<unsigned char>(v >> 8);
+    o[w + 2] = static_cast<unsigned char>(v);
+    w += 3;
+    i += 4;
+  }
   std::uint32_t acc = 0;
   int bits = 0;
   std::size_t pad = 0;
-  for (std::size_t i = start; i < in.size(); ++i) {
-    const unsigned char c = static_cast<unsigned char>(in[i]);
-    if (c == '=') {
+  for (; i < n; ++i) {
+    const std::uint8_t v = kB64[s[i]];
+    if (v == kB64Pad) {
       ++pad;
       continue;
     }
-    if (c == '\n' || c == '\r' || c == ' ' || c == '\t') continue;
-    const int v = b64_value(c);
-    if (v < 0 || pad > 0) bad_request(name + ": not valid base64 (bad character at offset " + std::to_string(i) + ")");
-    acc = (acc << 6) | static_cast<std::uint32_t>(v);
+    if (v == kB64Space) continue;
+    if (v == kB64Bad || pad > 0) bad_request(name + ": not valid base64 (bad character at offset " + std::to_string(i) + ")");
+    acc = (acc << 6) | v;
     bits += 6;
     if (bits >= 8) {
       bits -= 8;
-      out.push_back(static_cast<char>((acc >> bits) & 0xff));
+      o[w++] = static_cast<unsigned char>((acc >> bits) & 0xff);
     }
   }
   if (bits >= 6 || pad > 2) bad_request(name + ": not valid base64 (truncated)");
+  out.resize(w);
   return out;
 }
 

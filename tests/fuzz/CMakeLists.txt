@@ -11,6 +11,7 @@ function(olivia_fuzz_target name)
 endfunction()
 
 olivia_fuzz_target(request olivia_server)
+olivia_fuzz_target(json olivia_server)
 olivia_fuzz_target(lidar olivia_model)
 olivia_fuzz_target(image olivia_model)
 olivia_fuzz_target(safetensors olivia_model)

@@ -73,6 +73,39 @@ TEST_F(BadInput, MalformedJsonWrongTypesAndMissingFields) {
   expect("/v1/jobs", R"({"kind": 3})", 400, "kind");
 }
 
+// base64 as encoders write it (padded or not, line-wrapped, URL-safe, a data URL)
+// decodes to the same image; a '=' before the end, a stray byte and a dangling
+// character are refused with the field's name.
+TEST_F(BadInput, Base64VariantsAndErrors) {
+  const std::string plain = plan()["image"];
+  ASSERT_GT(plain.size(), 200u);
+  std::string unpadded = plain;
+  while (!unpadded.empty() && unpadded.back() == '=') unpadded.pop_back();
+  std::string wrapped;
+  for (std::size_t i = 0; i < plain.size(); i += 76) wrapped += plain.substr(i, 76) + "\r\n";
+  std::string urlsafe = unpadded;
+  for (auto& c : urlsafe) c = c == '+' ? '-' : c == '/' ? '_' : c;
+  const std::vector<std::string> variants = {plain, unpadded, wrapped, urlsafe, "data:image/png;base64," + plain,
+                                             " \t" + plain + "\n"};
+  auto c = fixture_->client();
+  auto r = c.Post("/v1/embed/image", json{{"images", variants}}.dump(), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  const auto e = json::parse(r->body)["embeddings"];
+  ASSERT_EQ(e.size(), variants.size());
+  for (std::size_t i = 1; i < variants.size(); ++i) EXPECT_EQ(e[i], e[0]) << "variant " << i;
+
+  auto bad = [&](std::string image) {
+    auto p = plan();
+    p["image"] = std::move(image);
+    expect("/v1/plan", p.dump(), 400, "image");
+  };
+  bad(plain.substr(0, 40) + "=" + plain.substr(40));    // padding inside
+  bad(plain.substr(0, 100) + "*" + plain.substr(100));  // not in either alphabet
+  bad(unpadded.substr(0, unpadded.size() / 4 * 4) + "Q");  // one character left over
+  bad(plain + "===");                                   // too much padding
+}
+
 TEST_F(BadInput, LidarBytesPointsAndFormats) {
   auto p = plan();
   p["lidar"]["data"] = b64(std::string(1001, '\0'));

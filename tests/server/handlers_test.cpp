@@ -217,5 +217,44 @@ TEST(Handlers, AdmissionGateRefusesPastItsQueue) {
   EXPECT_EQ(g.running(), 0);
 }
 
+// A freed slot goes to the oldest waiter: five requests queued in order enter in order.
+TEST(Handlers, AdmissionGateServesWaitersInArrivalOrder) {
+  AdmissionGate g(1, 8);
+  auto first = g.try_enter(std::chrono::milliseconds(10));
+  ASSERT_TRUE(first);
+  std::mutex mu;
+  std::vector<int> order;
+  std::vector<std::thread> waiters;
+  for (int i = 0; i < 5; ++i) {
+    waiters.emplace_back([&, i] {
+      auto t = g.try_enter(std::chrono::milliseconds(5000));
+      std::lock_guard lock(mu);
+      order.push_back(t ? i : -1);
+    });
+    while (g.waiting() < i + 1) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  { auto release = std::move(first); }
+  for (auto& w : waiters) w.join();
+  EXPECT_EQ(order, (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(g.running(), 0);
+  EXPECT_EQ(g.waiting(), 0);
+}
+
+// A waiter that gives up leaves the queue; the slot then goes to the next one.
+TEST(Handlers, AdmissionGateWaiterThatTimesOutLeavesTheQueue) {
+  AdmissionGate g(1, 4);
+  auto first = g.try_enter(std::chrono::milliseconds(10));
+  ASSERT_TRUE(first);
+  EXPECT_FALSE(g.try_enter(std::chrono::milliseconds(20)));
+  EXPECT_EQ(g.waiting(), 0);
+  std::atomic<bool> got{false};
+  std::thread waiter([&] { got = static_cast<bool>(g.try_enter(std::chrono::milliseconds(5000))); });
+  while (g.waiting() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  { auto release = std::move(first); }
+  waiter.join();
+  EXPECT_TRUE(got);
+  EXPECT_EQ(g.running(), 0);
+}
+
 }  // namespace
 }  // namespace olivia::server

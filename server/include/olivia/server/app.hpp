@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <deque>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -42,7 +43,9 @@ class ModelSlot {
 };
 
 // Bounded admission for plan requests: at most `running` plans compute at once, at
-// most `queue` more wait for a slot; past that, or after waiting `max_wait`, the
+// most `queue` more wait for a slot, first come first served (a freed slot is handed
+// to the oldest waiter, so no request waits behind later ones: the p99 of a loaded
+// daemon is a queue length, not bad luck); past that, or after waiting `max_wait`, the
 // request is refused (429 with Retry-After) instead of piling up.
 class AdmissionGate {
  public:
@@ -65,11 +68,15 @@ class AdmissionGate {
   int waiting() const;
 
  private:
+  struct Waiter {
+    std::condition_variable cv;
+    bool granted = false;
+  };
   void release();
   const int running_max_, queue_max_;
   mutable std::mutex mu_;
-  std::condition_variable cv_;
-  int running_ = 0, waiting_ = 0;
+  std::deque<Waiter*> queue_;  // oldest first
+  int running_ = 0;
 };
 
 class App {
