@@ -5,13 +5,29 @@
 
 Writes OUT_DIR/body-NNN.json: {"image": base64 PNG, "lidar": {"format": "pcd", "data":
 base64 PCD}, "goal": {...}, "robot_id": "bench", "store": false} from the first N
-frames of DATASET_DIR/manifest.jsonl, and OUT_DIR/captions.jsonl with the frames'
+frames of DATASET_DIR/manifest.jsonl, the same request as multipart/form-data in
+OUT_DIR/body-NNN.multipart (binary image and PCD parts, boundary BOUNDARY below), and OUT_DIR/captions.jsonl with the frames'
 long and short captions (for the llu_update phase).
 """
 import base64
 import json
 import os
 import sys
+
+BOUNDARY = "olivia-bench-boundary-7e1f"
+
+
+def multipart(image: bytes, lidar: bytes, goal: dict) -> bytes:
+    def part(name, content, ctype=None, filename=None):
+        head = 'Content-Disposition: form-data; name="%s"' % name
+        if filename:
+            head += '; filename="%s"' % filename
+        if ctype:
+            head += "\r\nContent-Type: " + ctype
+        return b"--" + BOUNDARY.encode() + b"\r\n" + head.encode() + b"\r\n\r\n" + content + b"\r\n"
+    return (part("image", image, "image/png", "frame.png") + part("lidar", lidar, "application/octet-stream", "scan.pcd")
+            + part("lidar_format", b"pcd") + part("goal", json.dumps(goal).encode())
+            + part("robot_id", b"bench") + part("store", b"false") + b"--" + BOUNDARY.encode() + b"--\r\n")
 
 
 def main() -> int:
@@ -37,6 +53,8 @@ def main() -> int:
                     "goal": {"x": gx, "y": gy, "phi": gphi}, "robot_id": "bench", "store": False}
             with open(os.path.join(out, "body-%03d.json" % written), "w") as b:
                 json.dump(body, b)
+            with open(os.path.join(out, "body-%03d.multipart" % written), "wb") as b:
+                b.write(multipart(image, lidar, body["goal"]))
             caps.write(json.dumps({"image": os.path.join(src, m["image"]), "long": m["caption_long"],
                                    "short": m["caption_short"]}) + "\n")
             written += 1

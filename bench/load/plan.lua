@@ -1,10 +1,18 @@
--- wrk script: POST /v1/plan with real sim frames, rotating over BODIES_DIR/body-*.json.
+-- wrk script: POST /v1/plan with real sim frames, rotating over BODIES_DIR/body-*.json
+-- (BODY_KIND=multipart: body-*.multipart, binary parts, no base64 and no JSON parse).
 -- Each thread starts at a different body. done() prints one JSON line with the rate,
 -- latency percentiles (ms) and the failures (non-2xx and socket errors).
 local dir = os.getenv("BODIES_DIR") or "bodies"
+local kind = os.getenv("BODY_KIND") or "json"
+local content_type = "application/json"
+if kind == "multipart" then
+  content_type = "multipart/form-data; boundary=olivia-bench-boundary-7e1f"  -- make_bodies.py
+elseif kind ~= "json" then
+  error("BODY_KIND: json or multipart, not " .. kind)
+end
 local bodies = {}
 for i = 0, 999 do
-  local f = io.open(string.format("%s/body-%03d.json", dir, i), "rb")
+  local f = io.open(string.format("%s/body-%03d.%s", dir, i, kind), "rb")
   if not f then break end
   bodies[#bodies + 1] = f:read("*a")
   f:close()
@@ -29,7 +37,7 @@ local n = 0
 function init(args)
   n = offset or 0
   wrk.method = "POST"
-  wrk.headers["Content-Type"] = "application/json"
+  wrk.headers["Content-Type"] = content_type
 end
 
 function request()

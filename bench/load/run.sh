@@ -4,20 +4,24 @@
 #   bench/load/run.sh [BUILD_DIR]          (default build/release: needs oliviad and olivia)
 #
 # 1. Generates held-out sim frames (olivia sim generate --split test) and plan bodies
-#    (a PNG camera frame and a binary PCD scan each, base64 in JSON).
+#    (a PNG camera frame and a binary PCD scan each: base64 in JSON, and the same as
+#    multipart/form-data with binary parts).
 # 2. Starts oliviad on a fresh data directory with MODEL (default model/default).
-# 3. Idle: wrk at each concurrency of CONCURRENCY for DURATION seconds.
+# 3. Idle: wrk at each concurrency of CONCURRENCY for DURATION seconds, for each body
+#    kind of KINDS.
 # 4. Fine-tuning: uploads and captions |B| = 50 frames, the daemon queues an llu_update
 #    by itself, and wrk runs at LLU_CLIENTS connections while the job runs; reports the
 #    job's own wall time.
 # Prints one JSON line per run and a markdown table at the end.
-# Environment: MODEL, DURATION (15), CONCURRENCY ("1 2 4 8 16"), LLU_CLIENTS (8), PORT (18480).
+# Environment: MODEL, DURATION (15), CONCURRENCY ("1 2 4 8 16"), KINDS ("json multipart"),
+# LLU_CLIENTS (8, JSON bodies), PORT (18480).
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
 BUILD="${1:-$ROOT/build/release}"
 MODEL="${MODEL:-$ROOT/model/default}"
 DURATION="${DURATION:-15}"
 CONCURRENCY="${CONCURRENCY:-1 2 4 8 16}"
+KINDS="${KINDS:-json multipart}"
 LLU_CLIENTS="${LLU_CLIENTS:-8}"
 PORT="${PORT:-18480}"
 URL="http://127.0.0.1:$PORT"
@@ -41,11 +45,13 @@ export BODIES_DIR="$W/bodies"
 wrk -t1 -c1 -d3s -s "$ROOT/bench/load/plan.lua" "$URL" >/dev/null  # warm-up
 
 rows=()
-for c in $CONCURRENCY; do
-  t=$(( c < 2 ? 1 : 2 ))
-  line=$(wrk -t"$t" -c"$c" -d"${DURATION}s" -s "$ROOT/bench/load/plan.lua" "$URL" | grep '^{')
-  echo "{\"phase\": \"idle\", \"clients\": $c, ${line#\{}"
-  rows+=("idle|$c|$line")
+for kind in $KINDS; do
+  for c in $CONCURRENCY; do
+    t=$(( c < 2 ? 1 : 2 ))
+    line=$(BODY_KIND=$kind wrk -t"$t" -c"$c" -d"${DURATION}s" -s "$ROOT/bench/load/plan.lua" "$URL" | grep '^{')
+    echo "{\"phase\": \"idle\", \"body\": \"$kind\", \"clients\": $c, ${line#\{}"
+    rows+=("idle|$kind|$c|$line")
+  done
 done
 
 job=$(python3 "$ROOT/bench/load/llu_phase.py" import "$URL" "$W/bodies/captions.jsonl" 50)
@@ -57,8 +63,8 @@ running_at_end=0
 kill -0 "$WRK" 2>/dev/null && running_at_end=1
 wait "$WRK"
 line=$(cat "$W/llu.json")
-echo "{\"phase\": \"llu_update\", \"clients\": $LLU_CLIENTS, ${line#\{}"
-rows+=("during llu_update|$LLU_CLIENTS|$line")
+echo "{\"phase\": \"llu_update\", \"body\": \"json\", \"clients\": $LLU_CLIENTS, ${line#\{}"
+rows+=("during llu_update|json|$LLU_CLIENTS|$line")
 python3 - "$jobjson" "$running_at_end" "$DURATION" <<'PY'
 import json, sys
 from datetime import datetime
@@ -70,9 +76,9 @@ print(json.dumps({"phase": "llu_job", "job": j["id"], "state": j["state"], "seco
                              else "the job outlived the %s s wrk run" % sys.argv[3]}))
 PY
 echo
-echo "| phase | clients | plans/s | p50 ms | p90 ms | p99 ms | max ms | non-2xx | socket errors |"
-echo "|---|---|---|---|---|---|---|---|---|"
+echo "| phase | body | clients | plans/s | p50 ms | p90 ms | p99 ms | max ms | non-2xx | socket errors |"
+echo "|---|---|---|---|---|---|---|---|---|---|"
 for r in "${rows[@]}"; do
-  IFS='|' read -r phase c json <<< "$r"
-  python3 -c "import json,sys; d=json.loads(sys.argv[3]); print('| %s | %s | %.1f | %.2f | %.2f | %.2f | %.1f | %d | %d |' % (sys.argv[1], sys.argv[2], d['rps'], d['p50_ms'], d['p90_ms'], d['p99_ms'], d['max_ms'], d['non2xx'], d['socket_errors']))" "$phase" "$c" "$json"
+  IFS='|' read -r phase kind c json <<< "$r"
+  python3 -c "import json,sys; d=json.loads(sys.argv[4]); print('| %s | %s | %s | %.1f | %.2f | %.2f | %.2f | %.1f | %d | %d |' % (sys.argv[1], sys.argv[2], sys.argv[3], d['rps'], d['p50_ms'], d['p90_ms'], d['p99_ms'], d['max_ms'], d['non2xx'], d['socket_errors']))" "$phase" "$kind" "$c" "$json"
 done

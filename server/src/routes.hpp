@@ -10,13 +10,25 @@ void register_curation_routes(App& app);  // images, captions, teacher, bank (ro
 void register_job_routes(App& app);       // jobs and their events (routes_jobs.cpp)
 void register_admin_routes(App& app);     // models, tokens, audit (routes_models.cpp)
 
-// {"<key>": [...], "next_cursor": last id or null}
+// Lists ask the store for one row more than the page holds: that row only says that
+// another page follows (so a page that is exactly full, with nothing after it, gets no
+// cursor).
+inline store::Page one_more(store::Page p) {
+  ++p.limit;
+  return p;
+}
+
+// {"<key>": [...], "next_cursor": the page's last id while rows follow, else null}, from
+// rows fetched with one_more(p).
 template <class Rec>
-nlohmann::json page_json(const char* key, const std::vector<Rec>& items, const store::Page& p) {
+nlohmann::json page_json(const char* key, std::vector<Rec> items, const store::Page& p) {
+  nlohmann::json next;
+  if (static_cast<int>(items.size()) > p.limit && p.limit > 0) {
+    items.erase(items.begin() + p.limit, items.end());
+    next = std::to_string(items.back().id);
+  }
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& it : items) arr.push_back(it.to_json());
-  nlohmann::json next;
-  if (static_cast<int>(items.size()) == p.limit && !items.empty()) next = std::to_string(items.back().id);
   return {{key, std::move(arr)}, {"next_cursor", next}};
 }
 

@@ -59,7 +59,7 @@ Response list_images(App& app, Request& req) {
   f.status = query_enum(req, "status", {"buffered", "captioned", "trained", "rejected"});
   if (auto r = req.query_param("robot_id"); r && !r->empty()) f.robot_id = *r;
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_images(c, f, p); });
+  auto items = app.db().read([&](store::Connection& c) { return store::list_images(c, f, one_more(p)); });
   return Response::json(page_json("images", items, p));
 }
 
@@ -265,7 +265,7 @@ store::CaptionFilter caption_filter(const Request& req) {
 Response list_captions(App& app, Request& req) {
   const auto f = caption_filter(req);
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_captions(c, f, p); });
+  auto items = app.db().read([&](store::Connection& c) { return store::list_captions(c, f, one_more(p)); });
   return Response::json(page_json("captions", items, p));
 }
 
@@ -275,7 +275,7 @@ Response export_captions(App& app, Request& req) {
   app.db().read([&](store::Connection& c) {
     store::Page p{1000, std::nullopt};
     for (;;) {
-      auto items = store::list_captions(c, f, p);
+      auto items = store::list_captions(c, f, one_more(p));
       for (const auto& cap : items) {
         auto j = cap.to_json();
         if (auto img = store::get_image(c, cap.image_id)) j["image_sha256"] = img->sha256;

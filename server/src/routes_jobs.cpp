@@ -71,7 +71,7 @@ Response list_jobs(App& app, Request& req) {
     f.kind = *k;
   }
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_jobs(c, f, p); });
+  auto items = app.db().read([&](store::Connection& c) { return store::list_jobs(c, f, one_more(p)); });
   return Response::json(page_json("jobs", items, p));
 }
 

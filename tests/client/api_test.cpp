@@ -343,6 +343,10 @@ TEST(ApiLive, ImagesUploadDedupListAndNotFound) {
   auto second = d.api.list_images(one);
   ASSERT_EQ(second.items.size(), 1u);
   EXPECT_EQ(second.items[0].id, up[1].id);
+  EXPECT_EQ(second.next_cursor, "") << "a full last page says nothing follows";
+  ListOptions two;
+  two.limit = 2;
+  EXPECT_EQ(d.api.list_images(two).next_cursor, "") << "exactly `limit` rows in all";
   ListOptions captioned;
   captioned.filters["status"] = "captioned";
   EXPECT_TRUE(d.api.list_images(captioned).items.empty());
