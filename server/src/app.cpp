@@ -28,7 +28,8 @@ App::App(ServerConfig config) : config_(std::move(config)) {
   }
   blobs_ = std::make_unique<store::BlobStore>(fs::path(config_.data_dir) / "blobs");
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  plan_gate_ = std::make_unique<AdmissionGate>(std::min(cores, config_.threads), config_.plan_queue_depth);
+  const int workers = config_.plan_workers > 0 ? config_.plan_workers : cores;
+  plan_gate_ = std::make_unique<AdmissionGate>(std::min(workers, config_.threads), config_.plan_queue_depth);
   buffer_ = std::make_unique<LluBuffer>(*db_, *blobs_, config_.llu_dedup_cosine,
                                         static_cast<std::size_t>(config_.buffer_queue));
   jobs_ = std::make_unique<JobRunner>(*db_, config_.job_lease_seconds, 2);

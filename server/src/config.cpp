@@ -112,6 +112,9 @@ const std::vector<Option>& options() {
     t.push_back(number("--plan-queue", "OLIVIA_PLAN_QUEUE",
                        "plan requests admitted at once; past it 429 with Retry-After",
                        &ServerConfig::plan_queue_depth, 1, 100000));
+    t.push_back(number("--plan-workers", "OLIVIA_PLAN_WORKERS",
+                       "plans computing at once (the rest wait in the queue, first come first served); 0: one per core",
+                       &ServerConfig::plan_workers, 0, 1024));
     t.push_back(number("--keep-alive", "OLIVIA_KEEP_ALIVE",
                        "seconds an idle keep-alive connection may hold a worker",
                        &ServerConfig::keep_alive_seconds, 0, 3600));

@@ -44,6 +44,13 @@ TEST(Config, FlagsOverrideEnvironmentAndBothForms) {
   EXPECT_FALSE(r.config.loopback());
 }
 
+TEST(Config, PlanWorkersDefaultToOnePerCore) {
+  EXPECT_EQ(parse_config({}, {}).config.plan_workers, 0);
+  EXPECT_EQ(parse_config({"--plan-workers", "3"}, {}).config.plan_workers, 3);
+  EXPECT_EQ(parse_config({}, {{"OLIVIA_PLAN_WORKERS", "2"}}).config.plan_workers, 2);
+  EXPECT_FALSE(parse_config({"--plan-workers=-1"}, {}).errors.empty());
+}
+
 TEST(Config, BadEnvironmentValuesNameTheVariable) {
   auto r = parse_config({}, {{"OLIVIA_PLAN_QUEUE", "-1"}});
   ASSERT_EQ(r.errors.size(), 1u);
