@@ -11,6 +11,7 @@
 #include "olivia/model/lidar_io.hpp"
 
 #include <pcl/PCLPointCloud2.h>
+#include <pcl/common/io.h>
 #include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
 
@@ -21,6 +22,7 @@
 #include <cstring>
 #include <fstream>
 #include <mutex>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -59,6 +61,11 @@ struct PcdPrescan {
   std::uint64_t points = 0;
   bool has_xyz = false;
   std::string data;  // "ascii", "binary", "binary_compressed"
+  // The header up to its first DATA line, as PCL must have read it too (pcd_consistent).
+  std::vector<std::string> names;
+  std::vector<std::uint64_t> sizes, counts;
+  std::uint64_t width = 0, height = 1;
+  std::size_t data_offset = 0;  // the byte after the DATA line
 };
 
 PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) {
@@ -66,6 +73,7 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
   std::uint64_t width = 0, height = 1, points = 0;
   std::vector<std::uint64_t> sizes, counts;
   bool saw_points = false, saw_x = false, saw_y = false, saw_z = false;
+  std::set<std::string> seen;
   std::size_t pos = 0;
   const std::size_t header_limit = std::min<std::size_t>(bytes.size(), 1 << 16);
   while (pos < header_limit) {
@@ -79,9 +87,20 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     ls >> key;
     // PCL matches each keyword as a prefix of the first word ("POINTS9" is POINTS).
     auto is = [&key](const char* keyword) { return key.rfind(keyword, 0) == 0; };
+    // PCL acts on every occurrence of a keyword (it sizes the cloud at each POINTS line),
+    // so a header that says "POINTS 777777771" before "POINTS 12" allocated 9 GB: each
+    // keyword may appear once (a fuzzer finding, SECURITY.md).
+    for (const char* k : {"VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS"}) {
+      if (!is(k)) continue;
+      if (!seen.insert(k).second)
+        fail(ErrorKind::kInvalidArgument, field + ": PCD header declares " + k + " more than once");
+      break;
+    }
     if (is("FIELDS")) {
       std::string name;
+      out.names.clear();
       while (ls >> name) {
+        out.names.push_back(name);
         saw_x |= name == "x";
         saw_y |= name == "y";
         saw_z |= name == "z";
@@ -110,6 +129,11 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
         fail(ErrorKind::kTooLarge, field + ": PCD header declares too many points");
       out.points = saw_points ? std::max(points, width * height) : width * height;
       out.has_xyz = saw_x && saw_y && saw_z;
+      out.sizes = sizes;
+      out.counts = counts;
+      out.width = width;
+      out.height = height;
+      out.data_offset = pos;
       // readHeader() allocates points x point_step bytes (SIZE x COUNT summed over the
       // fields) before any body is read: bound that by what the input can hold. A value
       // takes at least 2 bytes of ASCII and SIZE (at most 8) bytes of binary; LZF expands
@@ -129,6 +153,29 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     }
   }
   fail(ErrorKind::kInvalidArgument, field + ": not a PCD file (no DATA line in the header)");
+}
+
+// PCL's readHeader() does not stop at DATA: it goes on reading lines while they start
+// with a header keyword, so a body (ASCII or binary) holding a line such as "FIELDS ..."
+// or "SIZE ..." re-declares the fields after the sizes were checked, and readBody*()
+// then writes past the cloud's buffer (a fuzzer finding, SECURITY.md). The body is only
+// read when what PCL parsed is exactly the header up to the first DATA line, and its
+// fields, offsets, point step and buffer add up.
+bool pcd_consistent(const PcdPrescan& pre, const pcl::PCLPointCloud2& cloud, unsigned int data_idx) {
+  if (data_idx != pre.data_offset || cloud.fields.size() != pre.names.size() || pre.sizes.size() != pre.names.size())
+    return false;
+  if (cloud.width != pre.width || cloud.height != pre.height) return false;
+  std::uint64_t step = 0;
+  for (std::size_t i = 0; i < cloud.fields.size(); ++i) {
+    const auto& f = cloud.fields[i];
+    const std::uint64_t count = i < pre.counts.size() ? pre.counts[i] : 1;
+    const auto size = static_cast<std::uint64_t>(pcl::getFieldSize(f.datatype));
+    if (f.name != pre.names[i] || f.count != count || count == 0 || size == 0 || size != pre.sizes[i] ||
+        f.offset != step)
+      return false;
+    step += size * count;
+  }
+  return cloud.point_step == step && cloud.data.size() == step * pre.width * pre.height;
 }
 
 // Copies x, y, z out of a decoded PCLPointCloud2.
@@ -283,6 +330,9 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
   // reading from a failed stream (it waits for eof).
   if (data_idx > bytes.size())
     fail(ErrorKind::kInvalidArgument, options.field + ": PCD header does not end with a newline after DATA");
+  if (!pcd_consistent(pre, cloud, data_idx))
+    fail(ErrorKind::kInvalidArgument, options.field + ": PCD header is inconsistent (FIELDS, SIZE, TYPE, COUNT, "
+                                                      "WIDTH and HEIGHT do not add up, or header lines follow DATA)");
   int rc = 0;
   if (data_type == 0) {
     stream.clear();

@@ -142,6 +142,41 @@ TEST(LidarIo, PcdDataLineWithoutNewlineIsRejected) {
   EXPECT_EQ(kind_of([&] { decode_lidar(pcd); }), ErrorKind::kInvalidArgument);
 }
 
+// Found by tests/fuzz/lidar_fuzz (a heap overflow only valgrind pinned down: PCL is not
+// instrumented, ASan saw a corrupted chunk later): PCL's header reader goes on after DATA
+// while lines start with a keyword, so a body that re-declares FIELDS and SIZE made
+// readBodyASCII write past the cloud's buffer. Any header line after DATA is refused, and
+// so is a header whose sizes, counts and dimensions do not add up.
+TEST(LidarIo, PcdHeaderLinesAfterDataAreRejected) {
+  const std::string head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+                           "POINTS 2\nDATA ascii\n";
+  for (const std::string body : {"FIELDS x y z w\nSIZE 8 8 8 8\nTYPE F F F F\nCOUNT 1 1 1 1\n1 2 3 4\n5 6 7 8\n",
+                                 "SIZE 8 8 8\n1 2 3\n4 5 6\n", "WIDTH 9\n1 2 3\n4 5 6\n",
+                                 "COUNT 3 3 3\n1 2 3\n4 5 6\n"}) {
+    EXPECT_EQ(kind_of([&] { decode_pcd(head + body); }), ErrorKind::kInvalidArgument) << body;
+  }
+  // A binary body whose bytes spell a header line is refused the same way.
+  std::string bin = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 4\nHEIGHT 1\n"
+                    "POINTS 4\nDATA binary\nSIZE 8 8 8\n";
+  bin.resize(bin.size() + 64, '\0');
+  EXPECT_EQ(kind_of([&] { decode_pcd(bin); }), ErrorKind::kInvalidArgument);
+  // Well-formed files still decode.
+  const auto ok = decode_pcd(head + "1 2 3\n4 5 6\n");
+  ASSERT_EQ(ok.size(), 2u);
+  EXPECT_FLOAT_EQ(ok[1][2], 6.0f);
+}
+
+// Found by tests/fuzz/lidar_fuzz: PCL sizes the cloud at every POINTS line, so a large
+// POINTS followed by a small one allocated gigabytes. Each keyword may appear once.
+TEST(LidarIo, PcdKeywordsMayAppearOnce) {
+  const std::string pcd = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                          "POINTS 777777771\nPOINTS 1\nDATA ascii\n1 2 3\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(pcd); }), ErrorKind::kInvalidArgument);
+  const std::string twice_fields = "VERSION 0.7\nFIELDS x y z\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                                   "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(twice_fields); }), ErrorKind::kInvalidArgument);
+}
+
 // Found by tests/fuzz/lidar_fuzz: a "DATA" line without its type made PCL's header
 // reader throw std::out_of_range, which escaped as a non-olivia error.
 TEST(LidarIo, PclExceptionsBecomeModelErrors) {
