@@ -14,7 +14,8 @@
 #    job's own wall time.
 # Prints one JSON line per run and a markdown table at the end.
 # Environment: MODEL, DURATION (15), CONCURRENCY ("1 2 4 8 16"), KINDS ("json multipart"),
-# LLU_CLIENTS (8, JSON bodies), PORT (18480).
+# LLU_CLIENTS (8, JSON bodies), PORT (18480), DAEMON_ARGS (more oliviad flags, e.g.
+# "--plan-workers 3").
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
 BUILD="${1:-$ROOT/build/release}"
@@ -34,7 +35,7 @@ trap cleanup EXIT
   --seed 11 --threads 2 >/dev/null 2>&1
 python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
 "$BUILD/server/oliviad" --listen "127.0.0.1:$PORT" --data "$W/data" --model "$MODEL" --log-level warn \
-  > "$W/daemon.log" 2>&1 &
+  ${DAEMON_ARGS:-} > "$W/daemon.log" 2>&1 &
 DAEMON=$!
 for _ in $(seq 1 600); do
   curl -fs "$URL/readyz" >/dev/null 2>&1 && break

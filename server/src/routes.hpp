@@ -18,15 +18,19 @@ inline store::Page one_more(store::Page p) {
   return p;
 }
 
-// {"<key>": [...], "next_cursor": the page's last id while rows follow, else null}, from
-// rows fetched with one_more(p).
+// Trims rows fetched with one_more(p) to the page; answers the page's last id as the
+// next cursor while rows follow, else null.
+template <class Rec>
+nlohmann::json trim_page(std::vector<Rec>& items, const store::Page& p) {
+  if (static_cast<int>(items.size()) <= p.limit || p.limit <= 0) return nullptr;
+  items.erase(items.begin() + p.limit, items.end());
+  return std::to_string(items.back().id);
+}
+
+// {"<key>": [...], "next_cursor": ...}, from rows fetched with one_more(p).
 template <class Rec>
 nlohmann::json page_json(const char* key, std::vector<Rec> items, const store::Page& p) {
-  nlohmann::json next;
-  if (static_cast<int>(items.size()) > p.limit && p.limit > 0) {
-    items.erase(items.begin() + p.limit, items.end());
-    next = std::to_string(items.back().id);
-  }
+  nlohmann::json next = trim_page(items, p);
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& it : items) arr.push_back(it.to_json());
   return {{key, std::move(arr)}, {"next_cursor", next}};

@@ -98,11 +98,7 @@ Response revoke_token(App& app, Request& req) {
 Response list_audit(App& app, Request& req) {
   const auto p = page_from(req, app.config().max_list_limit);
   auto items = app.db().read([&](store::Connection& c) { return store::list_audit(c, one_more(p)); });
-  nlohmann::json next;
-  if (static_cast<int>(items.size()) > p.limit) {
-    items.erase(items.begin() + p.limit, items.end());
-    next = std::to_string(items.back().id);
-  }
+  const nlohmann::json next = trim_page(items, p);
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& e : items) {
     arr.push_back({{"id", e.id}, {"at", e.at}, {"actor", e.actor}, {"action", e.action}, {"subject", e.subject},
