@@ -34,8 +34,10 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/docker.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/web/web.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/model/tpn.cmake OPTIONAL)
 # libFuzzer harnesses (tests/fuzz): scripts/fuzz builds the `fuzz` preset (clang,
-# build/fuzz; the first run compiles every library it links, hence the long timeout)
-# and runs each harness 15 s. Skipped (77) only when clang++ or libFuzzer is missing.
-add_test(NAME fuzz.short COMMAND ${CMAKE_SOURCE_DIR}/scripts/fuzz --seconds 15
-         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+# build/fuzz; the first run compiles every library it links, hence the long timeout),
+# replays each harness's committed corpus, then runs a fixed number of executions from
+# a fixed seed (timed exploration is `scripts/fuzz --seconds N`, by hand). Skipped (77)
+# only when clang++ or libFuzzer is missing.
+add_test(NAME fuzz.short COMMAND ${CMAKE_SOURCE_DIR}/scripts/fuzz --runs 40000 --seed 1 request=4000
+         json lidar image safetensors tokenizer WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(fuzz.short PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1500 LABELS fuzz RESOURCE_LOCK olivia_fuzz_build)

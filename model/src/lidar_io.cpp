@@ -22,7 +22,6 @@
 #include <cstring>
 #include <fstream>
 #include <mutex>
-#include <set>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -73,7 +72,7 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
   std::uint64_t width = 0, height = 1, points = 0;
   std::vector<std::uint64_t> sizes, counts;
   bool saw_points = false, saw_x = false, saw_y = false, saw_z = false;
-  std::set<std::string> seen;
+  int last_rank = -1;
   std::size_t pos = 0;
   const std::size_t header_limit = std::min<std::size_t>(bytes.size(), 1 << 16);
   while (pos < header_limit) {
@@ -89,14 +88,22 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     auto is = [&key](const char* keyword) { return key.rfind(keyword, 0) == 0; };
     // PCL acts on every occurrence of a keyword (it sizes the cloud at each POINTS line),
     // so a header that says "POINTS 777777771" before "POINTS 12" allocated 9 GB: each
-    // keyword may appear once (a fuzzer finding, SECURITY.md).
-    for (const char* k : {"VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS"}) {
-      if (!is(k)) continue;
-      if (!seen.insert(k).second)
-        fail(ErrorKind::kInvalidArgument, field + ": PCD header declares " + k + " more than once");
+    // keyword may appear once (a fuzzer finding, SECURITY.md). They must also come in
+    // the order the PCD format prescribes: PCL sizes the cloud at POINTS with the point
+    // step of the FIELDS, SIZE and COUNT lines read so far, which is the step checked
+    // below only when POINTS follows them. COLUMNS is PCL's old name for FIELDS.
+    static constexpr const char* kKeywords[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE",  "TYPE",
+                                                "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS"};
+    static constexpr int kRank[] = {0, 1, 1, 2, 3, 4, 5, 6, 7, 8};
+    for (std::size_t k = 0; k < std::size(kKeywords); ++k) {
+      if (!is(kKeywords[k])) continue;
+      if (kRank[k] <= last_rank)
+        fail(ErrorKind::kInvalidArgument, field + ": PCD header declares " + kKeywords[k] +
+                                              (kRank[k] == last_rank ? " more than once" : " out of order"));
+      last_rank = kRank[k];
       break;
     }
-    if (is("FIELDS")) {
+    if (is("FIELDS") || is("COLUMNS")) {
       std::string name;
       out.names.clear();
       while (ls >> name) {
@@ -153,6 +160,27 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     }
   }
   fail(ErrorKind::kInvalidArgument, field + ": not a PCD file (no DATA line in the header)");
+}
+
+// Whether the first line of an ASCII body that is not blank or a comment starts with a
+// header keyword (PCL's own reader would have taken it for one: "SIZE 8 8 8" after DATA
+// re-declared the sizes). Such a body is malformed, not a row of numbers.
+bool body_starts_with_header_line(std::string_view body) {
+  std::size_t pos = 0;
+  while (pos < body.size()) {
+    std::size_t end = body.find('\n', pos);
+    if (end == std::string_view::npos) end = body.size();
+    const std::string_view line = body.substr(pos, end - pos);
+    pos = end + 1;
+    const std::size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string_view::npos || line[first] == '#') continue;
+    const std::string_view word = line.substr(first);
+    for (const char* k : {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
+                          "POINTS", "DATA"})
+      if (word.rfind(k, 0) == 0) return true;
+    return false;
+  }
+  return false;
 }
 
 // PCL's readHeader() does not stop at DATA: it goes on reading lines while they start
@@ -315,14 +343,17 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
   if (!pre.has_xyz)
     fail(ErrorKind::kInvalidArgument, options.field + ": PCD must have fields x, y and z");
 
-  std::istringstream stream{std::string(bytes), std::ios::in | std::ios::binary};
+  // readHeader() gets the header alone: it goes on reading lines after DATA while they
+  // start with a keyword, and a "POINTS 777777771" line in the body made it allocate
+  // 9 GB after the pre-scan had passed the header (a fuzzer finding, SECURITY.md).
+  std::istringstream header{std::string(bytes.substr(0, pre.data_offset)), std::ios::in | std::ios::binary};
   pcl::PCDReader reader;
   pcl::PCLPointCloud2 cloud;
   Eigen::Vector4f origin;
   Eigen::Quaternionf orientation;
   int version = 0, data_type = 0;
   unsigned int data_idx = 0;
-  if (pcl_call([&] { return reader.readHeader(stream, cloud, origin, orientation, version, data_type, data_idx); },
+  if (pcl_call([&] { return reader.readHeader(header, cloud, origin, orientation, version, data_type, data_idx); },
                options.field) < 0)
     fail(ErrorKind::kInvalidArgument, options.field + ": PCD header could not be parsed");
   // A DATA line that ends the input without a newline leaves PCL's tellg() at -1, which
@@ -335,7 +366,9 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
                                                       "WIDTH and HEIGHT do not add up, or header lines follow DATA)");
   int rc = 0;
   if (data_type == 0) {
-    stream.clear();
+    if (body_starts_with_header_line(bytes.substr(data_idx)))
+      fail(ErrorKind::kInvalidArgument, options.field + ": PCD header lines follow DATA");
+    std::istringstream stream{std::string(bytes), std::ios::in | std::ios::binary};
     stream.seekg(data_idx);
     if (!stream) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
     rc = pcl_call([&] { return reader.readBodyASCII(stream, cloud, version); }, options.field);

@@ -155,11 +155,25 @@ TEST(LidarIo, PcdHeaderLinesAfterDataAreRejected) {
                                  "COUNT 3 3 3\n1 2 3\n4 5 6\n"}) {
     EXPECT_EQ(kind_of([&] { decode_pcd(head + body); }), ErrorKind::kInvalidArgument) << body;
   }
-  // A binary body whose bytes spell a header line is refused the same way.
+  // PCL's header reader only ever sees the header: a binary body whose bytes happen to
+  // spell a header line is read as the 4 points of floats it is.
   std::string bin = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 4\nHEIGHT 1\n"
                     "POINTS 4\nDATA binary\nSIZE 8 8 8\n";
   bin.resize(bin.size() + 64, '\0');
-  EXPECT_EQ(kind_of([&] { decode_pcd(bin); }), ErrorKind::kInvalidArgument);
+  EXPECT_EQ(decode_pcd(bin).size(), 4u);
+  // Found by tests/fuzz/lidar_fuzz in CI: a "POINTS 777777771" line after DATA made PCL
+  // allocate 9 GB once the pre-scan had passed the header, in ASCII and binary bodies.
+  for (const char* kind : {"ascii", "binary"}) {
+    std::string big = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                      "POINTS 1\nDATA ";
+    big += kind;
+    big += "\nPOINTS 777777771\n1 2 3\n";
+    const std::string msg = message_of([&] { decode_pcd(big); });
+    if (std::string(kind) == "ascii")
+      EXPECT_NE(msg.find("header lines follow DATA"), std::string::npos) << msg;
+    else
+      EXPECT_EQ(msg, "") << "a binary body is bytes, decoded";
+  }
   // Well-formed files still decode.
   const auto ok = decode_pcd(head + "1 2 3\n4 5 6\n");
   ASSERT_EQ(ok.size(), 2u);
@@ -175,6 +189,26 @@ TEST(LidarIo, PcdKeywordsMayAppearOnce) {
   const std::string twice_fields = "VERSION 0.7\nFIELDS x y z\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
                                    "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n";
   EXPECT_EQ(kind_of([&] { decode_pcd(twice_fields); }), ErrorKind::kInvalidArgument);
+  // COLUMNS is PCL's old name for FIELDS: it counts as a second FIELDS line.
+  const std::string columns = "VERSION 0.7\nFIELDS x y z\nCOLUMNS a b c d e f g h\nSIZE 4 4 4\nTYPE F F F\n"
+                              "COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n";
+  EXPECT_NE(message_of([&] { decode_pcd(columns); }).find("COLUMNS more than once"), std::string::npos);
+}
+
+// PCL sizes the cloud at POINTS with the point step of the lines read so far: a POINTS
+// line before SIZE and COUNT could allocate far more than the pre-scan checked. The
+// keywords must come in the PCD format's order.
+TEST(LidarIo, PcdKeywordsMustComeInOrder) {
+  const std::string early = "VERSION 0.7\nFIELDS x y z\nPOINTS 1\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+                            "WIDTH 1\nHEIGHT 1\nDATA ascii\n1 2 3\n";
+  EXPECT_NE(message_of([&] { decode_pcd(early); }).find("SIZE out of order"), std::string::npos);
+  const std::string swapped = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nHEIGHT 1\n"
+                              "WIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n";
+  EXPECT_EQ(kind_of([&] { decode_pcd(swapped); }), ErrorKind::kInvalidArgument);
+  // Optional lines may be left out: no VERSION, COUNT, HEIGHT or VIEWPOINT.
+  const auto ok = decode_pcd("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+  ASSERT_EQ(ok.size(), 1u);
+  EXPECT_FLOAT_EQ(ok[0][2], 3.0f);
 }
 
 // Found by tests/fuzz/lidar_fuzz: a "DATA" line without its type made PCL's header
