@@ -33,16 +33,23 @@ function setup(thread)
   counter = counter + 1
 end
 
+-- The requests are formatted once per thread: wrk shares the daemon's two cores here,
+-- and building a ~129 KB request string in Lua for every request was load-generator
+-- CPU taken from the daemon (BENCHMARKS.md, "Plan under load").
 local n = 0
+local requests = {}
 function init(args)
   n = offset or 0
   wrk.method = "POST"
   wrk.headers["Content-Type"] = content_type
+  for i, body in ipairs(bodies) do
+    requests[i] = wrk.format(nil, "/v1/plan", nil, body)
+  end
 end
 
 function request()
   n = n + 1
-  return wrk.format(nil, "/v1/plan", nil, bodies[(n % #bodies) + 1])
+  return requests[(n % #requests) + 1]
 end
 
 function done(summary, latency, requests)

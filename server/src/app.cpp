@@ -114,26 +114,31 @@ AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wai
   std::unique_lock lock(mu_);
   if (running_ < running_max_ && queue_.empty()) {
     ++running_;
-    return Ticket(this);
+    const auto free = std::find(busy_.begin(), busy_.end(), false);
+    const int slot = static_cast<int>(free - busy_.begin());
+    *free = true;
+    return Ticket(this, slot);
   }
-  if (static_cast<int>(queue_.size()) >= queue_max_) return Ticket(nullptr);
+  if (static_cast<int>(queue_.size()) >= queue_max_) return Ticket(nullptr, -1);
   Waiter me;
   queue_.push_back(&me);
   // release() hands its slot over (running_ unchanged) and sets `granted`.
-  if (me.cv.wait_for(lock, max_wait, [&] { return me.granted; })) return Ticket(this);
+  if (me.cv.wait_for(lock, max_wait, [&] { return me.granted; })) return Ticket(this, me.slot);
   queue_.erase(std::find(queue_.begin(), queue_.end(), &me));
-  return Ticket(nullptr);
+  return Ticket(nullptr, -1);
 }
 
-void AdmissionGate::release() {
+void AdmissionGate::release(int slot) {
   std::lock_guard lock(mu_);
   if (queue_.empty()) {
     --running_;
+    busy_[static_cast<std::size_t>(slot)] = false;
     return;
   }
   Waiter* next = queue_.front();
   queue_.pop_front();
   next->granted = true;
+  next->slot = slot;
   next->cv.notify_one();  // under the lock: `next` lives on its thread's stack until it wakes
 }
 

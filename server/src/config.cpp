@@ -115,6 +115,16 @@ const std::vector<Option>& options() {
     t.push_back(number("--plan-workers", "OLIVIA_PLAN_WORKERS",
                        "plans computing at once (the rest wait in the queue, first come first served); 0: one per core",
                        &ServerConfig::plan_workers, 0, 1024));
+    t.push_back({{"--plan-pin", "OLIVIA_PLAN_PIN", "on|off", "",
+                  "pin each computing plan to a CPU of its own (slot i of --plan-workers to the i-th CPU the "
+                  "daemon may use); off on a host whose cores other work shares"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   if (v == "on" || v == "1" || v == "true") c.plan_pin = true;
+                   else if (v == "off" || v == "0" || v == "false") c.plan_pin = false;
+                   else return "'" + v + "' is not on or off";
+                   return "";
+                 },
+                 [](const ServerConfig& c) { return std::string(c.plan_pin ? "on" : "off"); }});
     t.push_back(number("--keep-alive", "OLIVIA_KEEP_ALIVE",
                        "seconds an idle keep-alive connection may hold a worker",
                        &ServerConfig::keep_alive_seconds, 0, 3600));

@@ -1,4 +1,7 @@
 // POST /v1/plan, /v1/retrieve, /v1/embed/image, /v1/embed/text (robot role).
+#include <pthread.h>
+#include <sched.h>
+
 #include <chrono>
 #include <random>
 
@@ -12,6 +15,39 @@ namespace {
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
+
+// Holds the calling thread on one CPU while a plan computes: the slot-th CPU (modulo
+// their count) of those the thread may use, so two plans computing at once never share a
+// core, and restores the thread's CPUs afterwards. The scheduler otherwise woke a plan
+// next to the one that had handed it the slot and left the other core idle: the daemon
+// used 1.74 of 2 CPUs at 8 clients unpinned, 1.93 pinned (BENCHMARKS.md). slot < 0 or a
+// failed call: nothing changes.
+class CpuPin {
+ public:
+  explicit CpuPin(int slot) {
+    if (slot < 0 || pthread_getaffinity_np(pthread_self(), sizeof saved_, &saved_) != 0) return;
+    const int n = CPU_COUNT(&saved_);
+    if (n < 2) return;
+    int want = slot % n;
+    for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu) {
+      if (!CPU_ISSET(cpu, &saved_) || want-- > 0) continue;
+      cpu_set_t one;
+      CPU_ZERO(&one);
+      CPU_SET(cpu, &one);
+      pinned_ = pthread_setaffinity_np(pthread_self(), sizeof one, &one) == 0;
+      break;
+    }
+  }
+  ~CpuPin() {
+    if (pinned_) pthread_setaffinity_np(pthread_self(), sizeof saved_, &saved_);
+  }
+  CpuPin(const CpuPin&) = delete;
+  CpuPin& operator=(const CpuPin&) = delete;
+
+ private:
+  cpu_set_t saved_{};
+  bool pinned_ = false;
+};
 
 std::array<float, 3> goal_from_json(const nlohmann::json& g) {
   if (g.is_array()) {
@@ -93,6 +129,7 @@ Response plan(App& app, Request& req) {
                           "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
                               "); retry shortly");
   }
+  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1);
   const auto m = app.serving();
   auto t0 = std::chrono::steady_clock::now();
   PlanBody b = parse_plan(req, app.config());

@@ -49,6 +49,10 @@ TEST(Config, PlanWorkersDefaultToOnePerCore) {
   EXPECT_EQ(parse_config({"--plan-workers", "3"}, {}).config.plan_workers, 3);
   EXPECT_EQ(parse_config({}, {{"OLIVIA_PLAN_WORKERS", "2"}}).config.plan_workers, 2);
   EXPECT_FALSE(parse_config({"--plan-workers=-1"}, {}).errors.empty());
+  EXPECT_TRUE(parse_config({}, {}).config.plan_pin);
+  EXPECT_FALSE(parse_config({"--plan-pin", "off"}, {}).config.plan_pin);
+  EXPECT_FALSE(parse_config({}, {{"OLIVIA_PLAN_PIN", "0"}}).config.plan_pin);
+  EXPECT_FALSE(parse_config({"--plan-pin=sometimes"}, {}).errors.empty());
 }
 
 TEST(Config, BadEnvironmentValuesNameTheVariable) {

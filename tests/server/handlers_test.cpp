@@ -1,6 +1,10 @@
 // The feature routes through App::handle, without sockets: plan, embed, retrieve,
 // curation, bank growth, activation (hot swap and rollback).
 #include <gtest/gtest.h>
+#include <pthread.h>
+#include <sched.h>
+
+#include <array>
 
 #include "daemon_helpers.hpp"
 
@@ -254,6 +258,50 @@ TEST(Handlers, AdmissionGateWaiterThatTimesOutLeavesTheQueue) {
   waiter.join();
   EXPECT_TRUE(got);
   EXPECT_EQ(g.running(), 0);
+}
+
+// Each ticket held names a slot no other held ticket has (CpuPin gives each slot its own
+// CPU), whether it entered directly or was handed the slot by a release.
+TEST(Handlers, AdmissionGateSlotsAreNeverShared) {
+  AdmissionGate g(3, 64);
+  std::array<std::atomic<bool>, 3> held{};
+  std::atomic<int> bad{0}, entered{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&] {
+      for (int i = 0; i < 200; ++i) {
+        auto ticket = g.try_enter(std::chrono::milliseconds(5000));
+        if (!ticket) continue;
+        ++entered;
+        const int s = ticket.slot();
+        if (s < 0 || s >= 3 || held[static_cast<std::size_t>(s)].exchange(true)) {
+          ++bad;
+          continue;
+        }
+        std::this_thread::yield();
+        held[static_cast<std::size_t>(s)] = false;
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_EQ(entered.load(), 8 * 200);
+  EXPECT_EQ(g.running(), 0);
+  AdmissionGate full(1, 0);
+  auto a = full.try_enter(std::chrono::milliseconds(1));
+  EXPECT_EQ(a.slot(), 0);
+  EXPECT_EQ(full.try_enter(std::chrono::milliseconds(1)).slot(), -1);  // refused: no slot
+}
+
+// A plan pins its thread to its slot's CPU while it computes and gives the thread its
+// CPUs back afterwards (App::handle runs on the caller's thread here).
+TEST(Handlers, PlanLeavesTheThreadsCpusAsItFoundThem) {
+  LocalApp l;
+  cpu_set_t before, after;
+  ASSERT_EQ(pthread_getaffinity_np(pthread_self(), sizeof before, &before), 0);
+  ASSERT_EQ(call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(6, false).dump()).status, 200);
+  ASSERT_EQ(pthread_getaffinity_np(pthread_self(), sizeof after, &after), 0);
+  EXPECT_TRUE(CPU_EQUAL(&before, &after));
 }
 
 }  // namespace

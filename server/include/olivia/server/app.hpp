@@ -49,19 +49,24 @@ class ModelSlot {
 // request is refused (429 with Retry-After) instead of piling up.
 class AdmissionGate {
  public:
-  AdmissionGate(int running, int queue) : running_max_(running), queue_max_(queue) {}
+  AdmissionGate(int running, int queue)
+      : running_max_(running), queue_max_(queue), busy_(static_cast<std::size_t>(std::max(running, 1)), false) {}
   class Ticket {
    public:
-    explicit Ticket(AdmissionGate* g) : g_(g) {}
-    Ticket(Ticket&& o) noexcept : g_(o.g_) { o.g_ = nullptr; }
+    Ticket(AdmissionGate* g, int slot) : g_(g), slot_(slot) {}
+    Ticket(Ticket&& o) noexcept : g_(o.g_), slot_(o.slot_) { o.g_ = nullptr; }
     Ticket(const Ticket&) = delete;
     ~Ticket() {
-      if (g_) g_->release();
+      if (g_) g_->release(slot_);
     }
     explicit operator bool() const { return g_ != nullptr; }
+    // Which of the gate's `running` slots this ticket holds (0-based; -1 when refused).
+    // No two tickets held at once share a slot.
+    int slot() const { return g_ ? slot_ : -1; }
 
    private:
     AdmissionGate* g_;
+    int slot_;
   };
   Ticket try_enter(std::chrono::milliseconds max_wait);
   int running() const;
@@ -71,11 +76,13 @@ class AdmissionGate {
   struct Waiter {
     std::condition_variable cv;
     bool granted = false;
+    int slot = -1;
   };
-  void release();
+  void release(int slot);
   const int running_max_, queue_max_;
   mutable std::mutex mu_;
   std::deque<Waiter*> queue_;  // oldest first
+  std::vector<bool> busy_;     // slot i held
   int running_ = 0;
 };
 

@@ -31,6 +31,7 @@ struct ServerConfig {
   int max_list_limit = 500;      // ?limit= cap on list routes
   int plan_queue_depth = 64;     // plans admitted at once; past it 429 with Retry-After
   int plan_workers = 0;          // plans computing at once; 0: one per core
+  bool plan_pin = true;          // each computing plan on a CPU of its own (its gate slot's)
   int keep_alive_seconds = 5;    // idle keep-alive connections are closed after this
   int read_timeout_seconds = 10;
   int drain_seconds = 0;         // after SIGTERM: answer /readyz 503 this long before stopping
