@@ -18,10 +18,9 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 
 // Holds the calling thread on one CPU while a plan computes: the slot-th CPU (modulo
 // their count) of those the thread may use, so two plans computing at once never share a
-// core, and restores the thread's CPUs afterwards. The scheduler otherwise woke a plan
-// next to the one that had handed it the slot and left the other core idle: the daemon
-// used 1.74 of 2 CPUs at 8 clients unpinned, 1.93 pinned (BENCHMARKS.md). slot < 0 or a
-// failed call: nothing changes.
+// core, and restores the thread's CPUs afterwards. Unpinned, the cores sat idle part of
+// the time while plans waited: the daemon used 1.74 of 2 CPUs at 8 clients, 1.93 pinned
+// (BENCHMARKS.md). slot < 0 or a failed call: nothing changes.
 class CpuPin {
  public:
   explicit CpuPin(int slot) {
