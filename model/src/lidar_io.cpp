@@ -1,8 +1,9 @@
 // LiDAR I/O (lidar_io.hpp). The only file of olivia_model that includes PCL.
 //
-// PCD decoding is done in memory with PCL's PCDReader: readHeader() on an
-// std::istream, then readBodyASCII() on the same stream or readBodyBinary() on the
-// byte buffer (binary and binary_compressed). PCL trusts the header, so before PCL
+// PCD decoding is done in memory with PCL's PCDReader: readHeader() on a stream of
+// the header alone (up to the end of the first DATA line), then readBodyASCII() on a
+// stream of the input or readBodyBinary() on the byte buffer (binary and
+// binary_compressed). PCL trusts the header, so before PCL
 // sees the bytes a small pre-scan here checks the point count against the limit
 // (readHeader() allocates WIDTH x HEIGHT x point_step bytes) and that the binary
 // body is really as long as the header says (readBodyBinary() gets no length).
@@ -185,10 +186,11 @@ bool body_starts_with_header_line(std::string_view body) {
 
 // PCL's readHeader() does not stop at DATA: it goes on reading lines while they start
 // with a header keyword, so a body (ASCII or binary) holding a line such as "FIELDS ..."
-// or "SIZE ..." re-declares the fields after the sizes were checked, and readBody*()
-// then writes past the cloud's buffer (a fuzzer finding, SECURITY.md). The body is only
-// read when what PCL parsed is exactly the header up to the first DATA line, and its
-// fields, offsets, point step and buffer add up.
+// or "SIZE ..." re-declared the fields after the sizes were checked, and readBody*()
+// then wrote past the cloud's buffer (a fuzzer finding, SECURITY.md). readHeader() now
+// sees the header alone; as a second line of defence the body is only read when what
+// PCL parsed is exactly the pre-scanned header, and its fields, offsets, point step and
+// buffer add up.
 bool pcd_consistent(const PcdPrescan& pre, const pcl::PCLPointCloud2& cloud, unsigned int data_idx) {
   if (data_idx != pre.data_offset || cloud.fields.size() != pre.names.size() || pre.sizes.size() != pre.names.size())
     return false;
