@@ -117,7 +117,8 @@ const std::vector<Option>& options() {
                        &ServerConfig::plan_workers, 0, 1024));
     t.push_back({{"--plan-pin", "OLIVIA_PLAN_PIN", "on|off", "",
                   "pin each computing plan to a CPU of its own (slot i of --plan-workers to the i-th CPU the "
-                  "daemon may use); off on a host whose cores other work shares"},
+                  "daemon may use; not when there are more workers than CPUs); off on a host whose cores "
+                  "other work shares"},
                  [](ServerConfig& c, const std::string& v) -> std::string {
                    if (v == "on" || v == "1" || v == "true") c.plan_pin = true;
                    else if (v == "off" || v == "0" || v == "false") c.plan_pin = false;

@@ -20,14 +20,16 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 // their count) of those the thread may use, so two plans computing at once never share a
 // core, and restores the thread's CPUs afterwards. Unpinned, the cores sat idle part of
 // the time while plans waited: the daemon used 1.74 of 2 CPUs at 8 clients, 1.93 pinned
-// (BENCHMARKS.md). slot < 0 or a failed call: nothing changes.
+// (BENCHMARKS.md). Nothing changes for slot < 0, when the gate has more slots than the
+// thread has CPUs (two plans would share a core while another sat free), or when a call
+// fails.
 class CpuPin {
  public:
-  explicit CpuPin(int slot) {
+  CpuPin(int slot, int slots) {
     if (slot < 0 || pthread_getaffinity_np(pthread_self(), sizeof saved_, &saved_) != 0) return;
     const int n = CPU_COUNT(&saved_);
-    if (n < 2) return;
-    int want = slot % n;
+    if (n < 2 || slots > n) return;
+    int want = slot;
     for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu) {
       if (!CPU_ISSET(cpu, &saved_) || want-- > 0) continue;
       cpu_set_t one;
@@ -128,7 +130,7 @@ Response plan(App& app, Request& req) {
                           "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
                               "); retry shortly");
   }
-  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1);
+  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   auto t0 = std::chrono::steady_clock::now();
   PlanBody b = parse_plan(req, app.config());

@@ -71,6 +71,7 @@ class AdmissionGate {
   Ticket try_enter(std::chrono::milliseconds max_wait);
   int running() const;
   int waiting() const;
+  int slots() const { return running_max_; }
 
  private:
   struct Waiter {
