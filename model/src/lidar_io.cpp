@@ -2,7 +2,7 @@
 //
 // PCD decoding is done in memory with PCL's PCDReader: readHeader() on a stream of
 // the header alone (up to the end of the first DATA line), then readBodyASCII() on a
-// stream of the input or readBodyBinary() on the byte buffer (binary and
+// stream of the body or readBodyBinary() on the byte buffer (binary and
 // binary_compressed). PCL trusts the header, so before PCL
 // sees the bytes a small pre-scan here checks the point count against the limit
 // (readHeader() allocates WIDTH x HEIGHT x point_step bytes) and that the binary
@@ -56,6 +56,17 @@ void store_f32_le(char* p, float f) {
   std::memcpy(p, &u, 4);
 }
 
+// The PCD header keywords PCL acts on, with their place in the order the format
+// prescribes (COLUMNS is PCL's old name for FIELDS; DATA ends the header).
+struct PcdKeyword {
+  const char* name;
+  int rank;
+};
+constexpr int kDataRank = 9;
+constexpr PcdKeyword kPcdKeywords[] = {{"VERSION", 0}, {"FIELDS", 1}, {"COLUMNS", 1},  {"SIZE", 2},
+                                       {"TYPE", 3},    {"COUNT", 4},  {"WIDTH", 5},    {"HEIGHT", 6},
+                                       {"VIEWPOINT", 7}, {"POINTS", 8}, {"DATA", kDataRank}};
+
 // What the pre-scan learns from a PCD header without trusting PCL with it.
 struct PcdPrescan {
   std::uint64_t points = 0;
@@ -93,15 +104,12 @@ PcdPrescan prescan_pcd_header(std::string_view bytes, const std::string& field) 
     // the order the PCD format prescribes: PCL sizes the cloud at POINTS with the point
     // step of the FIELDS, SIZE and COUNT lines read so far, which is the step checked
     // below only when POINTS follows them. COLUMNS is PCL's old name for FIELDS.
-    static constexpr const char* kKeywords[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE",  "TYPE",
-                                                "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS"};
-    static constexpr int kRank[] = {0, 1, 1, 2, 3, 4, 5, 6, 7, 8};
-    for (std::size_t k = 0; k < std::size(kKeywords); ++k) {
-      if (!is(kKeywords[k])) continue;
-      if (kRank[k] <= last_rank)
-        fail(ErrorKind::kInvalidArgument, field + ": PCD header declares " + kKeywords[k] +
-                                              (kRank[k] == last_rank ? " more than once" : " out of order"));
-      last_rank = kRank[k];
+    for (const auto& [keyword, rank] : kPcdKeywords) {
+      if (!is(keyword) || rank == kDataRank) continue;
+      if (rank <= last_rank)
+        fail(ErrorKind::kInvalidArgument, field + ": PCD header declares " + keyword +
+                                              (rank == last_rank ? " more than once" : " out of order"));
+      last_rank = rank;
       break;
     }
     if (is("FIELDS") || is("COLUMNS")) {
@@ -176,9 +184,8 @@ bool body_starts_with_header_line(std::string_view body) {
     const std::size_t first = line.find_first_not_of(" \t\r");
     if (first == std::string_view::npos || line[first] == '#') continue;
     const std::string_view word = line.substr(first);
-    for (const char* k : {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
-                          "POINTS", "DATA"})
-      if (word.rfind(k, 0) == 0) return true;
+    for (const auto& k : kPcdKeywords)
+      if (word.rfind(k.name, 0) == 0) return true;
     return false;
   }
   return false;
@@ -370,9 +377,7 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
   if (data_type == 0) {
     if (body_starts_with_header_line(bytes.substr(data_idx)))
       fail(ErrorKind::kInvalidArgument, options.field + ": PCD header lines follow DATA");
-    std::istringstream stream{std::string(bytes), std::ios::in | std::ios::binary};
-    stream.seekg(data_idx);
-    if (!stream) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
+    std::istringstream stream{std::string(bytes.substr(data_idx)), std::ios::in | std::ios::binary};
     rc = pcl_call([&] { return reader.readBodyASCII(stream, cloud, version); }, options.field);
   } else {
     const std::size_t body = bytes.size() > data_idx ? bytes.size() - data_idx : 0;

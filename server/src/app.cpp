@@ -112,17 +112,14 @@ fs::path App::models_dir() const { return fs::path(config_.data_dir) / "models";
 
 AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wait) {
   std::unique_lock lock(mu_);
-  if (running_ < running_max_ && queue_.empty()) {
-    ++running_;
-    const auto free = std::find(busy_.begin(), busy_.end(), false);
-    const int slot = static_cast<int>(free - busy_.begin());
+  if (const auto free = std::find(busy_.begin(), busy_.end(), false); free != busy_.end() && queue_.empty()) {
     *free = true;
-    return Ticket(this, slot);
+    return Ticket(this, static_cast<int>(free - busy_.begin()));
   }
   if (static_cast<int>(queue_.size()) >= queue_max_) return Ticket(nullptr, -1);
   Waiter me;
   queue_.push_back(&me);
-  // release() hands its slot over (running_ unchanged) and sets `granted`.
+  // release() hands its slot over (it stays busy) and sets `granted`.
   if (me.cv.wait_for(lock, max_wait, [&] { return me.granted; })) return Ticket(this, me.slot);
   queue_.erase(std::find(queue_.begin(), queue_.end(), &me));
   return Ticket(nullptr, -1);
@@ -131,7 +128,6 @@ AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wai
 void AdmissionGate::release(int slot) {
   std::lock_guard lock(mu_);
   if (queue_.empty()) {
-    --running_;
     busy_[static_cast<std::size_t>(slot)] = false;
     return;
   }
@@ -144,7 +140,7 @@ void AdmissionGate::release(int slot) {
 
 int AdmissionGate::running() const {
   std::lock_guard lock(mu_);
-  return running_;
+  return static_cast<int>(std::count(busy_.begin(), busy_.end(), true));
 }
 
 int AdmissionGate::waiting() const {

@@ -16,8 +16,8 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// Holds the calling thread on one CPU while a plan computes: the slot-th CPU (modulo
-// their count) of those the thread may use, so two plans computing at once never share a
+// Holds the calling thread on one CPU while a plan computes: the slot-th CPU of those
+// the thread may use, so two plans computing at once never share a
 // core, and restores the thread's CPUs afterwards. Unpinned, the cores sat idle part of
 // the time while plans waited: the daemon used 1.74 of 2 CPUs at 8 clients, 1.93 pinned
 // (BENCHMARKS.md). Nothing changes for slot < 0, when the gate has more slots than the

@@ -50,7 +50,7 @@ class ModelSlot {
 class AdmissionGate {
  public:
   AdmissionGate(int running, int queue)
-      : running_max_(running), queue_max_(queue), busy_(static_cast<std::size_t>(std::max(running, 1)), false) {}
+      : queue_max_(queue), busy_(static_cast<std::size_t>(std::max(running, 0)), false) {}
   class Ticket {
    public:
     Ticket(AdmissionGate* g, int slot) : g_(g), slot_(slot) {}
@@ -71,7 +71,7 @@ class AdmissionGate {
   Ticket try_enter(std::chrono::milliseconds max_wait);
   int running() const;
   int waiting() const;
-  int slots() const { return running_max_; }
+  int slots() const { return static_cast<int>(busy_.size()); }
 
  private:
   struct Waiter {
@@ -80,11 +80,10 @@ class AdmissionGate {
     int slot = -1;
   };
   void release(int slot);
-  const int running_max_, queue_max_;
+  const int queue_max_;
   mutable std::mutex mu_;
   std::deque<Waiter*> queue_;  // oldest first
-  std::vector<bool> busy_;     // slot i held
-  int running_ = 0;
+  std::vector<bool> busy_;     // slot i held: a plan is computing in it
 };
 
 class App {
