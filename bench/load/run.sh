@@ -12,7 +12,8 @@
 # 4. Fine-tuning: uploads and captions |B| = 50 frames, the daemon queues an llu_update
 #    by itself, and wrk runs at LLU_CLIENTS connections while the job runs; reports the
 #    job's own wall time.
-# Prints one JSON line per run and a markdown table at the end.
+# Prints one JSON line per run and a markdown table at the end (idle runs also give the
+# share of the cores the daemon used, daemon_cpus, from /proc).
 # Environment: MODEL, DURATION (15), CONCURRENCY ("1 2 4 8 16"), KINDS ("json multipart"),
 # LLU_CLIENTS (8, JSON bodies), PORT (18480), DAEMON_ARGS (more oliviad flags, e.g.
 # "--plan-workers 3").
@@ -45,11 +46,18 @@ curl -fs "$URL/readyz" >/dev/null || { echo "oliviad did not become ready" >&2; 
 export BODIES_DIR="$W/bodies"
 wrk -t1 -c1 -d3s -s "$ROOT/bench/load/plan.lua" "$URL" >/dev/null  # warm-up
 
+# The daemon's CPU time (user + system, clock ticks) from /proc: daemon_cpus is the
+# share of the cores it used during a run (2.0 = both of two).
+cpu_ticks() { awk '{print $14 + $15}' "/proc/$DAEMON/stat"; }
+HZ=$(getconf CLK_TCK)
 rows=()
 for kind in $KINDS; do
   for c in $CONCURRENCY; do
     t=$(( c < 2 ? 1 : 2 ))
+    ticks0=$(cpu_ticks)
     line=$(BODY_KIND=$kind wrk -t"$t" -c"$c" -d"${DURATION}s" -s "$ROOT/bench/load/plan.lua" "$URL" | grep '^{')
+    cpus=$(awk -v a="$ticks0" -v b="$(cpu_ticks)" -v hz="$HZ" -v d="$DURATION" 'BEGIN {printf "%.2f", (b - a) / hz / d}')
+    line="{\"daemon_cpus\": $cpus, ${line#\{}"
     echo "{\"phase\": \"idle\", \"body\": \"$kind\", \"clients\": $c, ${line#\{}"
     rows+=("idle|$kind|$c|$line")
   done
@@ -77,9 +85,9 @@ print(json.dumps({"phase": "llu_job", "job": j["id"], "state": j["state"], "seco
                              else "the job outlived the %s s wrk run" % sys.argv[3]}))
 PY
 echo
-echo "| phase | body | clients | plans/s | p50 ms | p90 ms | p99 ms | max ms | non-2xx | socket errors |"
-echo "|---|---|---|---|---|---|---|---|---|---|"
+echo "| phase | body | clients | plans/s | p50 ms | p90 ms | p99 ms | max ms | non-2xx | socket errors | daemon CPUs |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
 for r in "${rows[@]}"; do
   IFS='|' read -r phase kind c json <<< "$r"
-  python3 -c "import json,sys; d=json.loads(sys.argv[4]); print('| %s | %s | %s | %.1f | %.2f | %.2f | %.2f | %.1f | %d | %d |' % (sys.argv[1], sys.argv[2], sys.argv[3], d['rps'], d['p50_ms'], d['p90_ms'], d['p99_ms'], d['max_ms'], d['non2xx'], d['socket_errors']))" "$phase" "$kind" "$c" "$json"
+  python3 -c "import json,sys; d=json.loads(sys.argv[4]); print('| %s | %s | %s | %.1f | %.2f | %.2f | %.2f | %.1f | %d | %d | %s |' % (sys.argv[1], sys.argv[2], sys.argv[3], d['rps'], d['p50_ms'], d['p90_ms'], d['p99_ms'], d['max_ms'], d['non2xx'], d['socket_errors'], d.get('daemon_cpus', '-')))" "$phase" "$kind" "$c" "$json"
 done
