@@ -4,10 +4,13 @@
 #include <openssl/evp.h>
 #include <openssl/rand.h>
 
+#include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <sstream>
 
 #include "olivia/store/database.hpp"
+#include "olivia/store/records.hpp"
 
 namespace olivia::server {
 
@@ -66,32 +69,54 @@ TokenAuth::TokenAuth(store::Database* db, const std::string& tokens_file) : db_(
     }
   }
   reload();
+  std::lock_guard lock(mu_);
+  required_ = !entries_.empty();
+}
+
+namespace {
+std::int64_t now_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+}  // namespace
+
+void check_token_name(const std::string& name) {
+  if (name.empty() || name.size() > 64) throw Error(ErrorKind::kInvalidArgument, "name: 1 to 64 characters");
+  for (char ch : name) {
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_' || ch == '.' || ch == '@')) {
+      throw Error(ErrorKind::kInvalidArgument, "name: letters, digits and - _ . @ only");
+    }
+  }
 }
 
 void TokenAuth::reload() {
   std::vector<Entry> all = file_entries_;
   if (db_) {
-    db_->read([&](store::Connection& c) {
-      auto st = c.prepare("SELECT hash, role, name FROM tokens WHERE revoked_at IS NULL");
-      while (st.step()) {
-        all.push_back({st.col_text(0), {role_from_name(st.col_text(1)).value_or(Role::kNone), st.col_text(2)}});
-      }
-    });
+    const auto rows = db_->read([](store::Connection& c) { return store::list_tokens(c, true); });
+    for (const auto& t : rows) all.push_back({t.hash, {role_from_name(t.role).value_or(Role::kNone), t.name}});
   }
+  loaded_at_ms_ = now_ms();
   std::lock_guard lock(mu_);
   entries_ = std::move(all);
 }
 
-bool TokenAuth::enabled() const {
-  std::lock_guard lock(mu_);
-  return !entries_.empty();
+void TokenAuth::maybe_refresh() {
+  if (!db_ || now_ms() - loaded_at_ms_.load() < kRefresh.count()) return;
+  std::unique_lock lock(refresh_mu_, std::try_to_lock);
+  if (!lock.owns_lock() || now_ms() - loaded_at_ms_.load() < kRefresh.count()) return;
+  try {
+    reload();
+  } catch (const std::exception&) {
+    // The store is busy or failing: keep the current set and try again next request.
+  }
 }
 
-std::optional<TokenIdentity> TokenAuth::authenticate(const std::string& authorization) const {
+std::optional<TokenIdentity> TokenAuth::authenticate(const std::string& authorization) {
   static const std::string kBearer = "Bearer ";
   if (authorization.size() <= kBearer.size() || authorization.compare(0, kBearer.size(), kBearer) != 0) {
     return std::nullopt;
   }
+  maybe_refresh();
   const std::string presented = sha256_hex(authorization.substr(kBearer.size()));
   std::lock_guard lock(mu_);
   std::optional<TokenIdentity> found;
@@ -102,40 +127,45 @@ std::optional<TokenIdentity> TokenAuth::authenticate(const std::string& authoriz
   return found;
 }
 
-std::string TokenAuth::create(store::Database& db, Role role, const std::string& name) {
-  if (role == Role::kNone) throw Error(ErrorKind::kInvalidArgument, "role must be robot, operator or admin");
-  if (name.empty() || name.size() > 64) throw Error(ErrorKind::kInvalidArgument, "name must be 1 to 64 characters");
+void TokenAuth::revoke_via_api(const std::string& name, const std::string& actor) {
+  if (!db_) throw Error(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
+  const bool file_admin = std::any_of(file_entries_.begin(), file_entries_.end(),
+                                      [](const Entry& e) { return e.who.role == Role::kAdmin; });
+  db_->write([&](store::Connection& c) {
+    const auto t = store::live_token(c, name);
+    if (!t) throw Error(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
+    if (t->role == "admin" && !file_admin) {
+      const auto live = store::list_tokens(c, true);
+      const auto admins = std::count_if(live.begin(), live.end(), [](const auto& r) { return r.role == "admin"; });
+      if (admins <= 1) {
+        throw Error(ErrorKind::kConflict,
+                    "name: '" + name + "' is the last admin token; create another admin token first "
+                    "(or revoke it on the host with `oliviad token revoke`)");
+      }
+    }
+    store::revoke_token(c, name);
+    store::audit(c, actor, "token.revoke", "token:" + name, {{"via", "api"}});
+  });
+  reload();
+}
+
+std::string TokenAuth::create(store::Database& db, Role role, const std::string& name, const std::string& actor,
+                              const std::string& via) {
+  if (role == Role::kNone) throw Error(ErrorKind::kInvalidArgument, "role: expected robot, operator or admin");
+  check_token_name(name);
   std::string token = generate_token();
   db.write([&](store::Connection& c) {
-    auto exists = c.prepare("SELECT 1 FROM tokens WHERE name = ?1 AND revoked_at IS NULL");
-    exists.bind(1, name);
-    if (exists.step()) throw Error(ErrorKind::kConflict, "a token named '" + name + "' exists");
-    c.prepare("DELETE FROM tokens WHERE name = ?1").bind(1, name).run();
-    c.prepare("INSERT INTO tokens(name, role, hash) VALUES (?1, ?2, ?3)")
-        .bind(1, name)
-        .bind(2, role_name(role))
-        .bind(3, sha256_hex(token))
-        .run();
-    c.prepare("INSERT INTO audit_log(actor, action, subject, detail) VALUES ('local', 'token.create', ?1, ?2)")
-        .bind(1, "token:" + name)
-        .bind(2, nlohmann::json{{"role", role_name(role)}}.dump())
-        .run();
+    store::insert_token(c, name, role_name(role), sha256_hex(token));
+    store::audit(c, actor, "token.create", "token:" + name, {{"role", role_name(role)}, {"via", via}});
   });
   return token;
 }
 
-bool TokenAuth::revoke(store::Database& db, const std::string& name) {
+bool TokenAuth::revoke(store::Database& db, const std::string& name, const std::string& actor,
+                       const std::string& via) {
   return db.write([&](store::Connection& c) {
-    c.prepare("UPDATE tokens SET revoked_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') "
-              "WHERE name = ?1 AND revoked_at IS NULL")
-        .bind(1, name)
-        .run();
-    bool changed = c.changes() > 0;
-    if (changed) {
-      c.prepare("INSERT INTO audit_log(actor, action, subject) VALUES ('local', 'token.revoke', ?1)")
-          .bind(1, "token:" + name)
-          .run();
-    }
+    const bool changed = store::revoke_token(c, name);
+    if (changed) store::audit(c, actor, "token.revoke", "token:" + name, {{"via", via}});
     return changed;
   });
 }

@@ -56,14 +56,10 @@ Response activate(App& app, Request& req) {
 
 Response list_tokens(App& app, Request&) {
   nlohmann::json arr = nlohmann::json::array();
-  app.db().read([&](store::Connection& c) {
-    auto st = c.prepare("SELECT id, name, role, created_at, revoked_at FROM tokens ORDER BY id");
-    while (st.step()) {
-      arr.push_back({{"id", st.col_int(0)}, {"name", st.col_text(1)}, {"role", st.col_text(2)},
-                     {"created_at", st.col_text(3)},
-                     {"revoked_at", st.col_is_null(4) ? nlohmann::json() : nlohmann::json(st.col_text(4))}});
-    }
-  });
+  for (const auto& t : app.db().read([](store::Connection& c) { return store::list_tokens(c, false); })) {
+    arr.push_back({{"id", t.id}, {"name", t.name}, {"role", t.role}, {"created_at", t.created_at},
+                   {"revoked_at", t.revoked_at ? nlohmann::json(*t.revoked_at) : nlohmann::json()}});
+  }
   return Response::json({{"tokens", arr}, {"next_cursor", nullptr}});
 }
 
@@ -73,25 +69,20 @@ Response create_token(App& app, Request& req) {
   const auto role = role_from_name(role_s);
   if (!role) bad_request("role: expected robot, operator or admin");
   const auto name = str_field(j, "name", "name", true, 64);
-  for (char ch : name) {
-    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_' || ch == '.' || ch == '@')) {
-      bad_request("name: letters, digits and - _ . @ only");
-    }
-  }
-  const auto token = with_field("name", [&] { return TokenAuth::create(app.db(), *role, name); });
-  app.db().write([&](store::Connection& c) {
-    store::audit(c, req.actor, "token.create", "token:" + name, {{"role", role_s}, {"via", "api"}});
-  });
+  const auto token = TokenAuth::create(app.db(), *role, name, req.actor, "api");
   app.auth().reload();
-  return Response::json({{"name", name}, {"role", role_s}, {"token", token},
-                         {"note", "shown once; only its sha256 is stored"}}, 201);
+  nlohmann::json out = {{"name", name}, {"role", role_s}, {"token", token},
+                        {"note", "shown once; only its sha256 is stored"}};
+  if (!app.auth().enabled()) {
+    out["note"] = "shown once; only its sha256 is stored. This daemon started without tokens and stays open "
+                  "(loopback development) until it restarts; from then on tokens are required";
+  }
+  return Response::json(out, 201);
 }
 
 Response revoke_token(App& app, Request& req) {
   const auto& name = req.path_params.at("name");
-  if (!TokenAuth::revoke(app.db(), name)) throw HttpError(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
-  app.db().write([&](store::Connection& c) { store::audit(c, req.actor, "token.revoke", "token:" + name, {{"via", "api"}}); });
-  app.auth().reload();
+  app.auth().revoke_via_api(name, req.actor);
   return Response::json({{"revoked", name}});
 }
 

@@ -5,6 +5,7 @@
 
 #include "olivia/server/auth.hpp"
 #include "olivia/store/database.hpp"
+#include "olivia/store/records.hpp"
 
 namespace olivia::server {
 
@@ -42,19 +43,19 @@ int run_token_command(const std::vector<std::string>& args) {
         return 2;
       }
       std::printf("%s\n", TokenAuth::create(db, *r, name).c_str());
-      std::fprintf(stderr, "token '%s' (%s) created; it is shown only once. A running daemon picks it up at its next start.\n",
+      std::fprintf(stderr,
+                   "token '%s' (%s) created; it is shown only once. A running daemon that requires tokens "
+                   "accepts it within a second; one started without tokens stays open until it restarts.\n",
                    name.c_str(), role.c_str());
       return 0;
     }
     if (verb == "list") {
-      db.read([](store::Connection& c) {
-        auto st = c.prepare("SELECT name, role, created_at, coalesce(revoked_at, '') FROM tokens ORDER BY id");
-        std::printf("%-24s %-9s %-26s %s\n", "NAME", "ROLE", "CREATED", "REVOKED");
-        while (st.step()) {
-          std::printf("%-24s %-9s %-26s %s\n", st.col_text(0).c_str(), st.col_text(1).c_str(),
-                      st.col_text(2).c_str(), st.col_text(3).c_str());
-        }
-      });
+      const auto rows = db.read([](store::Connection& c) { return store::list_tokens(c, false); });
+      std::printf("%-24s %-9s %-26s %s\n", "NAME", "ROLE", "CREATED", "REVOKED");
+      for (const auto& t : rows) {
+        std::printf("%-24s %-9s %-26s %s\n", t.name.c_str(), t.role.c_str(), t.created_at.c_str(),
+                    t.revoked_at.value_or("").c_str());
+      }
       return 0;
     }
     if (verb == "revoke") {
@@ -66,6 +67,7 @@ int run_token_command(const std::vector<std::string>& args) {
         std::fprintf(stderr, "oliviad token revoke: no active token named '%s'\n", name.c_str());
         return 1;
       }
+      std::fprintf(stderr, "token '%s' revoked; a running daemon refuses it within a second.\n", name.c_str());
       return 0;
     }
     std::fprintf(stderr, "oliviad token: unknown verb '%s'\n%s", verb.c_str(), usage);

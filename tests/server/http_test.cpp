@@ -164,10 +164,9 @@ TEST(Http, MultipartPartsReachTheHandler) {
 }
 
 TEST(Http, TokensGateRoutesByRole) {
-  ServerFixture f;
-  const auto op = TokenAuth::create(f.app().db(), Role::kOperator, "alice");
-  const auto robot = TokenAuth::create(f.app().db(), Role::kRobot, "jackal");
-  f.app().auth().reload();
+  ServerFixture f({}, true, {{Role::kOperator, "alice"}, {Role::kRobot, "jackal"}});
+  const auto op = f.token("alice");
+  const auto robot = f.token("jackal");
   f.app().add_route({"GET", "/op", Role::kOperator, "op", [](Request& r) {
                        return Response::json({{"actor", r.actor}});
                      }});

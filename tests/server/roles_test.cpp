@@ -78,12 +78,10 @@ TEST(Roles, EachRoleReachesExactlyItsRoutes) {
   olivia::test::TempDir models;
   ServerConfig cfg;
   cfg.model_dir = olivia::test::write_lite_model(models / "v0001").string();
-  olivia::test::ServerFixture f(cfg);
+  olivia::test::ServerFixture f(cfg, true,
+                                {{Role::kRobot, "t-robot"}, {Role::kOperator, "t-operator"}, {Role::kAdmin, "t-admin"}});
   std::map<Role, std::string> tokens;
-  for (Role r : {Role::kRobot, Role::kOperator, Role::kAdmin}) {
-    tokens[r] = TokenAuth::create(f.app().db(), r, std::string("t-") + role_name(r));
-  }
-  f.app().auth().reload();
+  for (Role r : {Role::kRobot, Role::kOperator, Role::kAdmin}) tokens[r] = f.token(std::string("t-") + role_name(r));
   auto c = f.client();
   int checked = 0;
   for (const auto& route : f.app().router().routes()) {
@@ -124,9 +122,8 @@ TEST(Roles, AdminCreatesAndRevokesTokensOverTheApi) {
   olivia::test::TempDir models;
   ServerConfig cfg;
   cfg.model_dir = olivia::test::write_lite_model(models / "v0001").string();
-  olivia::test::ServerFixture f(cfg);
-  const auto admin = TokenAuth::create(f.app().db(), Role::kAdmin, "root");
-  f.app().auth().reload();
+  olivia::test::ServerFixture f(cfg, true, {{Role::kAdmin, "root"}});
+  const auto admin = f.token("root");
   auto c = f.client();
   httplib::Headers h{{"Authorization", "Bearer " + admin}};
   auto created = c.Post("/v1/tokens", h, R"({"role": "robot", "name": "jackal-7"})", "application/json");

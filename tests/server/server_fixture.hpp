@@ -6,10 +6,13 @@
 // breaks Eigen's headers when they are included after it.
 #include "olivia/server/app.hpp"
 #include "olivia/server/http_server.hpp"
+#include "olivia/store/database.hpp"
 #include "test_support.hpp"
 
 #include <httplib.h>
 
+#include <filesystem>
+#include <map>
 #include <memory>
 #include <thread>
 
@@ -17,11 +20,19 @@ namespace olivia::test {
 
 class ServerFixture {
  public:
-  explicit ServerFixture(server::ServerConfig cfg = {}, bool load_model = true) {
+  // `tokens` (role, name) are created in the store before the daemon starts, so it
+  // starts in the tokens-required mode (the mode is fixed at start-up); token(name).
+  explicit ServerFixture(server::ServerConfig cfg = {}, bool load_model = true,
+                         const std::vector<std::pair<server::Role, std::string>>& tokens = {}) {
     cfg.port = 0;
     cfg.host = cfg.host.empty() ? "127.0.0.1" : cfg.host;
     if (cfg.data_dir == "./var") cfg.data_dir = (dir_ / "data").string();
     config_ = cfg;
+    if (!tokens.empty()) {
+      std::filesystem::create_directories(cfg.data_dir);
+      store::Database db(std::filesystem::path(cfg.data_dir) / "olivia.db");
+      for (const auto& [role, name] : tokens) tokens_[name] = server::TokenAuth::create(db, role, name);
+    }
     app_ = std::make_unique<server::App>(config_);
     http_ = std::make_unique<server::HttpServer>(*app_, config_);
     port_ = http_->bind();
@@ -48,6 +59,7 @@ class ServerFixture {
     return c;
   }
   const TempDir& dir() const { return dir_; }
+  const std::string& token(const std::string& name) const { return tokens_.at(name); }
 
  private:
   TempDir dir_{"olivia-server"};
@@ -56,6 +68,7 @@ class ServerFixture {
   std::unique_ptr<server::HttpServer> http_;
   std::thread thread_;
   int port_ = 0;
+  std::map<std::string, std::string> tokens_;
 };
 
 }  // namespace olivia::test

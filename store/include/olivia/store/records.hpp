@@ -143,6 +143,21 @@ struct AcceptedCaption {
 };
 std::vector<AcceptedCaption> accepted_captions(Connection& c);
 
+// ---- API tokens -----------------------------------------------------------------
+// Only the sha256 of a token is stored. Roles are the strings robot, operator, admin
+// (the table's CHECK); names are validated by the server before they get here.
+
+struct TokenRecord {
+  std::int64_t id = 0;
+  std::string name, role, hash, created_at;
+  std::optional<std::string> revoked_at;
+};
+// kConflict when a live token has this name; a revoked one of that name is replaced.
+void insert_token(Connection& c, const std::string& name, const std::string& role, const std::string& hash);
+bool revoke_token(Connection& c, const std::string& name);  // false when no live token has it
+std::optional<TokenRecord> live_token(Connection& c, const std::string& name);
+std::vector<TokenRecord> list_tokens(Connection& c, bool live_only);
+
 // ---- audit ----------------------------------------------------------------------
 
 void audit(Connection& c, const std::string& actor, const std::string& action, const std::string& subject,

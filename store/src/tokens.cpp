@@ -1,0 +1,48 @@
+// API tokens (table `tokens`): the only SQL that touches it.
+#include "olivia/store/records.hpp"
+
+namespace olivia::store {
+
+namespace {
+TokenRecord token_row(Statement& st) {
+  TokenRecord t;
+  t.id = st.col_int(0);
+  t.name = st.col_text(1);
+  t.role = st.col_text(2);
+  t.hash = st.col_text(3);
+  t.created_at = st.col_text(4);
+  if (!st.col_is_null(5)) t.revoked_at = st.col_text(5);
+  return t;
+}
+constexpr const char* kColumns = "SELECT id, name, role, hash, created_at, revoked_at FROM tokens";
+}  // namespace
+
+void insert_token(Connection& c, const std::string& name, const std::string& role, const std::string& hash) {
+  if (live_token(c, name)) throw StoreError(ErrorKind::kConflict, "a token named '" + name + "' exists");
+  c.prepare("DELETE FROM tokens WHERE name = ?1").bind(1, name).run();
+  c.prepare("INSERT INTO tokens(name, role, hash) VALUES (?1, ?2, ?3)").bind(1, name).bind(2, role).bind(3, hash).run();
+}
+
+bool revoke_token(Connection& c, const std::string& name) {
+  c.prepare("UPDATE tokens SET revoked_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') "
+            "WHERE name = ?1 AND revoked_at IS NULL")
+      .bind(1, name)
+      .run();
+  return c.changes() > 0;
+}
+
+std::optional<TokenRecord> live_token(Connection& c, const std::string& name) {
+  auto st = c.prepare(std::string(kColumns) + " WHERE name = ?1 AND revoked_at IS NULL");
+  st.bind(1, name);
+  if (!st.step()) return std::nullopt;
+  return token_row(st);
+}
+
+std::vector<TokenRecord> list_tokens(Connection& c, bool live_only) {
+  auto st = c.prepare(std::string(kColumns) + (live_only ? " WHERE revoked_at IS NULL" : "") + " ORDER BY id");
+  std::vector<TokenRecord> out;
+  while (st.step()) out.push_back(token_row(st));
+  return out;
+}
+
+}  // namespace olivia::store
