@@ -19,6 +19,7 @@ App::App(ServerConfig config) : config_(std::move(config)) {
   // that fanned out to an OpenMP team per request would oversubscribe the cores and spin.
   model::set_num_threads(1);
   fs::create_directories(config_.data_dir);
+  data_lock_ = std::make_unique<store::DataDirLock>(config_.data_dir);
   db_ = std::make_unique<store::Database>(fs::path(config_.data_dir) / "olivia.db");
   auth_ = std::make_unique<TokenAuth>(db_.get(), config_.tokens_file);
   if (!config_.loopback() && !auth_->enabled()) {

@@ -133,7 +133,9 @@ class App {
   std::shared_ptr<const ServingModel> activate_version(const std::string& version, const std::string& actor);
   // After a caption changed: keeps D_T in step and queues llu_update when |B| images
   // have accepted captions.
-  void caption_changed(std::int64_t caption_id);
+  void caption_changed(std::int64_t caption_id) { captions_changed({caption_id}); }
+  // The same for many captions at once (an import): one new D_T, not one per caption.
+  void captions_changed(const std::vector<std::int64_t>& caption_ids);
   // Queues an llu_update job when --llu-batch captioned images wait and none is pending.
   std::optional<std::int64_t> maybe_queue_llu(const std::string& actor);
   std::filesystem::path models_dir() const;
@@ -147,6 +149,7 @@ class App {
   void publish(std::shared_ptr<const ServingModel> m);
 
   ServerConfig config_;
+  std::unique_ptr<store::DataDirLock> data_lock_;  // first in, last out: one daemon per --data
   std::unique_ptr<store::Database> db_;
   std::unique_ptr<TokenAuth> auth_;
   std::unique_ptr<store::BlobStore> blobs_;

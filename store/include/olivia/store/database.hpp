@@ -101,6 +101,21 @@ struct DatabaseOptions {
   std::optional<int> target_version;  // migrate only up to this version (tests)
 };
 
+// An exclusive lock on a data directory (flock on DIR/oliviad.lock, which records the
+// holder's pid), held for the object's life and released by the kernel if the process
+// dies. Two daemons on one --data would each cache tokens, load models and run jobs.
+// Throws StoreError(kConflict) naming the holder's pid when another process holds it.
+class DataDirLock {
+ public:
+  explicit DataDirLock(const std::filesystem::path& dir);
+  ~DataDirLock();
+  DataDirLock(const DataDirLock&) = delete;
+  DataDirLock& operator=(const DataDirLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 // The database: one writer connection behind a mutex, a small pool of readers.
 class Database {
  public:
