@@ -18,10 +18,15 @@ nlohmann::json json_body(const Request& req) {
     throw HttpError(ErrorKind::kUnsupported, "body: expected application/json, got " + base);
   }
   if (req.body.empty()) bad_request("body: empty; expected a JSON object");
-  auto j = parse_json(req.body);
+  auto j = parse_request_json(req.body, "body");
   if (j.is_discarded()) bad_request("body: malformed JSON");
   if (!j.is_object()) bad_request("body: expected a JSON object");
   return j;
+}
+
+nlohmann::json parse_request_json(std::string_view text, const std::string& what) {
+  if (auto problem = json_limits_problem(text); !problem.empty()) bad_request(what + ": " + problem);
+  return parse_json(text);
 }
 
 const nlohmann::json* field(const nlohmann::json& obj, const char* key) {

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
@@ -18,6 +19,10 @@ namespace olivia::server {
 // The body as a JSON object. Accepts application/json, a missing content type and
 // application/x-www-form-urlencoded (curl -d); others get 415.
 nlohmann::json json_body(const Request& req);
+// Every JSON a request carries goes through here (bodies, parts, import lines): 400
+// "<what>: nested deeper than 64 levels" past JsonLimits, else parse_json's value
+// (discarded when malformed; the caller names that).
+nlohmann::json parse_request_json(std::string_view text, const std::string& what);
 
 const nlohmann::json* field(const nlohmann::json& obj, const char* key);  // nullptr when absent or null
 std::string str_field(const nlohmann::json& obj, const char* key, const std::string& name, bool required,

@@ -52,6 +52,63 @@ void restore(nlohmann::json& root, const std::string& prefix, const std::vector<
 
 }  // namespace
 
+std::string json_limits_problem(std::string_view text, const JsonLimits& limits) {
+  const char* t = text.data();
+  const std::size_t n = text.size();
+  std::size_t depth = 0, elements = 0;
+  bool value_open = false;  // inside a scalar token (number, true, false, null)
+  for (std::size_t i = 0; i < n; ++i) {
+    const char c = t[i];
+    switch (c) {
+      case '"': {
+        ++elements;  // a key or a string value: each costs a node
+        value_open = false;
+        std::size_t j = i + 1;
+        for (;;) {  // to the closing quote, skipping escaped characters
+          const auto* q = static_cast<const char*>(std::memchr(t + j, '"', n - j));
+          if (!q) return "";  // unterminated: the parser reports it
+          const std::size_t k = static_cast<std::size_t>(q - t);
+          std::size_t backslashes = 0;  // escapes directly before the quote, after the opening one
+          while (k - backslashes - 1 > i && t[k - backslashes - 1] == '\\') ++backslashes;
+          j = k + 1;
+          if (backslashes % 2 == 0) break;
+        }
+        i = j - 1;
+        break;
+      }
+      case '[':
+      case '{':
+        ++elements;
+        value_open = false;
+        if (++depth > limits.max_depth) {
+          return "nested deeper than " + std::to_string(limits.max_depth) + " levels";
+        }
+        break;
+      case ']':
+      case '}':
+        value_open = false;
+        if (depth > 0) --depth;
+        break;
+      case ',':
+      case ':':
+      case ' ':
+      case '\t':
+      case '\n':
+      case '\r':
+        value_open = false;
+        break;
+      default:
+        if (!value_open) ++elements;
+        value_open = true;
+        break;
+    }
+    if (elements > limits.max_elements) {
+      return "more than " + std::to_string(limits.max_elements) + " values";
+    }
+  }
+  return "";
+}
+
 nlohmann::json parse_json(std::string_view text, const JsonLiftOptions& opt) {
   if (text.size() < opt.min_body) return nlohmann::json::parse(text.begin(), text.end(), nullptr, false);
   const char* t = text.data();

@@ -24,4 +24,15 @@ struct JsonLiftOptions {
 // values (not keys) are lifted; everything else goes through nlohmann unchanged.
 nlohmann::json parse_json(std::string_view text, const JsonLiftOptions& opt = {});
 
+// What a request's JSON may hold. nlohmann parses iteratively but dumps and copies
+// recursively (50,000 nested arrays overflow the stack in dump), and a value costs
+// ~30x its text in memory: both are bounded before anything is parsed.
+struct JsonLimits {
+  std::size_t max_depth = 64;             // nested arrays and objects
+  std::size_t max_elements = 1'500'000;   // values (a 200k-point LiDAR array is 800k)
+};
+// "" when `text` is within the limits, else the problem ("nested deeper than 64 levels").
+// One linear pass (strings skipped with memchr); malformed text is left to the parser.
+std::string json_limits_problem(std::string_view text, const JsonLimits& limits = {});
+
 }  // namespace olivia::server
