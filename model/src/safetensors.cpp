@@ -2,6 +2,7 @@
 #include "olivia/model/safetensors.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -198,6 +199,15 @@ void SafetensorsFile::read_into(const std::string& name, Param& p) const {
   }
   if (static_cast<Eigen::Index>(v.size()) != p.value.size())
     fail(ErrorKind::kInvalidArgument, label_, "tensor '" + name + "': element count mismatch");
+  // A NaN or infinity in a weight only ever propagates into every output: such a file
+  // is refused here, for every reader (serving, activation, training), naming the culprit.
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) {
+      fail(ErrorKind::kCorrupt, label_,
+           "tensor '" + name + "' holds a non-finite value (" + std::to_string(v[i]) + ") at element " +
+               std::to_string(i));
+    }
+  }
   std::copy(v.begin(), v.end(), p.value.data());
   p.zero_grad();
 }

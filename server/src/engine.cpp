@@ -204,7 +204,46 @@ std::shared_ptr<const ServingModel> load_serving_model(const fs::path& dir, cons
   m->preprocess = m->pipeline->preprocess_config();
   if (fs::is_regular_file(dir / "bank.jsonl", ec)) m->seed_captions = read_seed_captions(dir / "bank.jsonl");
   m->bank = std::make_shared<BankIndex>(version, std::vector<BankIndex::Entry>{}, Mat(0, m->embed_dim()));
+  smoke_plan(*m);
   return m;
+}
+
+bool plan_output_finite(const PlanOutput& out) {
+  if (!std::isfinite(out.v) || !std::isfinite(out.omega) || !std::isfinite(out.similarity)) return false;
+  if (!out.image_embedding.allFinite()) return false;
+  for (const auto& t : out.trajectories) {
+    if (!std::isfinite(t.score)) return false;
+    for (const auto& p : t.poses) {
+      if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) return false;
+    }
+  }
+  return true;
+}
+
+void smoke_plan(const ServingModel& m) {
+  model::RgbImage image;
+  image.width = 64;
+  image.height = 48;
+  image.pixels.assign(static_cast<std::size_t>(image.width * image.height * 3), 128);
+  model::PointCloud cloud;
+  for (int i = 0; i < 360; i += 3) {
+    const float a = static_cast<float>(i) * 3.14159265f / 180.0f;
+    cloud.push_back({3.0f * std::cos(a), 3.0f * std::sin(a), 0.2f});
+  }
+  PlanInput in;
+  in.image = &image;
+  in.lidar = &cloud;
+  in.goal = {2.0f, 0.0f, 0.0f};
+  PlanOutput out;
+  try {
+    out = m.plan(in);
+  } catch (const std::exception& e) {
+    throw Error(ErrorKind::kCorrupt, "model version '" + m.version + "': the smoke plan failed: " + e.what());
+  }
+  if (out.trajectories.empty() || !plan_output_finite(out)) {
+    throw Error(ErrorKind::kCorrupt, "model version '" + m.version +
+                                         "': the smoke plan gave a non-finite or empty answer (NaN or infinite weights?)");
+  }
 }
 
 }  // namespace olivia::server

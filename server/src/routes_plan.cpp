@@ -6,6 +6,7 @@
 #include <random>
 
 #include "inputs.hpp"
+#include "olivia/server/log.hpp"
 #include "routes.hpp"
 
 namespace olivia::server {
@@ -96,7 +97,7 @@ PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
     if (const auto* l = req.part("lidar")) b.lidar = lidar_from_part(*l, part_text(req, "lidar_format"), cfg);
     const auto goal = part_text(req, "goal");
     if (goal.empty()) bad_request("goal: missing (a part named 'goal' holding {\"x\", \"y\", \"phi\"})");
-    auto gj = nlohmann::json::parse(goal, nullptr, false);
+    auto gj = parse_request_json(goal, "goal");
     if (gj.is_discarded()) bad_request("goal: malformed JSON");
     b.goal = goal_from_json(gj);
     if (const auto* r = req.part("robot_id")) b.robot_id = r->content.substr(0, 128);
@@ -122,14 +123,20 @@ nlohmann::json vec_json(const model::RowVec& v) {
   return a;
 }
 
+// Every route that runs the encoders or the planner holds a slot of the admission gate
+// while it computes (one per core), so embed and retrieve calls cannot take the CPU
+// from plans around it.
+Response gate_full(App& app) {
+  return error_response(429, "overloaded",
+                        "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
+                            "); retry shortly");
+}
+constexpr std::chrono::milliseconds kGateWait{2000};
+
 Response plan(App& app, Request& req) {
   const auto t_start = std::chrono::steady_clock::now();
-  auto ticket = app.plan_gate().try_enter(std::chrono::milliseconds(2000));
-  if (!ticket) {
-    return error_response(429, "overloaded",
-                          "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
-                              "); retry shortly");
-  }
+  auto ticket = app.plan_gate().try_enter(kGateWait);
+  if (!ticket) return gate_full(app);
   const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   auto t0 = std::chrono::steady_clock::now();
@@ -140,6 +147,12 @@ Response plan(App& app, Request& req) {
   in.lidar = &b.lidar;
   in.goal = b.goal;
   const auto out = with_field("image", [&] { return m->plan(in); });
+  if (!plan_output_finite(out)) {
+    // Versions are smoke-planned before they serve; an input can still drive one out of
+    // range. A robot gets an error it must handle, never a null or NaN command.
+    log_error("plan produced non-finite numbers", {{"model_version", m->version}});
+    return error_response(500, "internal", "the model produced a non-finite plan for this input; no command is given");
+  }
 
   // The LLU buffer: sampled here, stored on the buffer's own thread.
   std::string buffered = "off";
@@ -203,6 +216,9 @@ Response plan(App& app, Request& req) {
 }
 
 Response retrieve(App& app, Request& req) {
+  auto ticket = app.plan_gate().try_enter(kGateWait);
+  if (!ticket) return gate_full(app);
+  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   ImageUpload img;
   std::int64_t k = 5;
@@ -211,7 +227,7 @@ Response retrieve(App& app, Request& req) {
     if (!p) bad_request("image: missing (a multipart part named 'image')");
     img = decode_image_upload(p->content, "image", app.config());
     if (const auto* kp = req.part("k")) {
-      nlohmann::json kj = nlohmann::json::parse(kp->content, nullptr, false);
+      nlohmann::json kj = parse_request_json(kp->content, "k");
       k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, app.config().max_k);
     }
   } else {
@@ -233,6 +249,9 @@ Response retrieve(App& app, Request& req) {
 }
 
 Response embed_image(App& app, Request& req) {
+  auto ticket = app.plan_gate().try_enter(kGateWait);
+  if (!ticket) return gate_full(app);
+  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   std::vector<std::string> blobs;
   if (req.is_multipart()) {
@@ -267,6 +286,9 @@ Response embed_image(App& app, Request& req) {
 }
 
 Response embed_text(App& app, Request& req) {
+  auto ticket = app.plan_gate().try_enter(kGateWait);
+  if (!ticket) return gate_full(app);
+  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   const auto j = json_body(req);
   const auto max_batch = static_cast<std::size_t>(app.config().max_batch);

@@ -102,6 +102,15 @@ struct ServingModel {
   std::shared_ptr<const ServingModel> with_bank(std::shared_ptr<const BankIndex> b) const;
 };
 
+// True when every number a plan answer carries (poses, scores, the command, the
+// embedding) is finite. A plan answer never carries a NaN or an infinity.
+bool plan_output_finite(const PlanOutput& out);
+
+// Plans once on a fixed synthetic scene (a grey frame, a ring of LiDAR points, a goal
+// 2 m ahead) and throws Error(kCorrupt) unless the answer is finite and has
+// trajectories. Every version passes it before it loads or activates.
+void smoke_plan(const ServingModel& m);
+
 // Loads a model version directory; throws olivia::Error naming what is missing.
 // The bank is left empty (the daemon attaches the stored or rebuilt one).
 std::shared_ptr<const ServingModel> load_serving_model(const std::filesystem::path& dir,
