@@ -106,51 +106,63 @@ std::shared_ptr<const ServingModel> App::activate_version(const std::string& ver
   return m;
 }
 
-void App::caption_changed(std::int64_t caption_id) {
+void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
+  if (caption_ids.empty()) return;
   try {
     std::lock_guard lock(bank_mu_);
     auto m = model_.get();
-    auto cap = db_->read([&](store::Connection& c) { return store::get_caption(c, caption_id); });
     if (m && m->bank) {
       const auto& old = *m->bank;
-      std::vector<store::BankEntry> rows;
-      std::optional<store::BankEntry> added;
-      if (cap && cap->status == "accepted") {
-        store::BankEntry e;
-        e.caption_id = caption_id;
-        e.text = cap->long_text;
-        e.embedding = row_vector(m->embed_texts({cap->long_text}), 0);
-        added = e;
-      }
-      const bool had = std::any_of(old.entries().begin(), old.entries().end(),
-                                   [&](const BankIndex::Entry& e) { return e.caption_id == caption_id; });
-      if (had || added) {
-        std::int64_t new_id = 0;
+      const std::set<std::int64_t> ids(caption_ids.begin(), caption_ids.end());
+      // The accepted ones among them, embedded in chunks (one E_T pass for an import).
+      std::vector<store::CaptionRecord> accepted;
+      db_->read([&](store::Connection& c) {
+        for (auto id : ids) {
+          if (auto cap = store::get_caption(c, id); cap && cap->status == "accepted") accepted.push_back(*cap);
+        }
+      });
+      std::vector<std::string> texts;
+      for (const auto& cap : accepted) texts.push_back(cap.long_text);
+      const Mat emb = texts.empty() ? Mat(0, m->embed_dim()) : embed_texts_chunked(*m, texts);
+      const bool had = std::any_of(old.entries().begin(), old.entries().end(), [&](const BankIndex::Entry& e) {
+        return e.caption_id && ids.count(*e.caption_id);
+      });
+      if (had || !accepted.empty()) {
+        std::vector<std::int64_t> new_ids;
         db_->write([&](store::Connection& c) {
-          c.prepare("DELETE FROM bank_entries WHERE caption_id = ?1 AND model_version = ?2")
-              .bind(1, caption_id)
-              .bind(2, m->version)
-              .run();
-          if (added) new_id = store::append_bank_entry(c, m->version, *added);
+          for (auto id : ids) {
+            c.prepare("DELETE FROM bank_entries WHERE caption_id = ?1 AND model_version = ?2")
+                .bind(1, id)
+                .bind(2, m->version)
+                .run();
+          }
+          for (std::size_t i = 0; i < accepted.size(); ++i) {
+            store::BankEntry e;
+            e.caption_id = accepted[i].id;
+            e.text = accepted[i].long_text;
+            e.embedding = row_vector(emb, static_cast<Eigen::Index>(i));
+            new_ids.push_back(store::append_bank_entry(c, m->version, e));
+          }
         });
         std::vector<BankIndex::Entry> entries;
         std::vector<Eigen::Index> keep;
         for (std::size_t i = 0; i < old.size(); ++i) {
-          if (old.entry(i).caption_id == caption_id) continue;
+          if (old.entry(i).caption_id && ids.count(*old.entry(i).caption_id)) continue;
           entries.push_back(old.entry(i));
           keep.push_back(static_cast<Eigen::Index>(i));
         }
-        Mat rows_m(static_cast<Eigen::Index>(keep.size() + (added ? 1 : 0)), m->embed_dim());
+        Mat rows_m(static_cast<Eigen::Index>(keep.size() + accepted.size()), m->embed_dim());
         for (std::size_t i = 0; i < keep.size(); ++i) rows_m.row(static_cast<Eigen::Index>(i)) = old.rows().row(keep[i]);
-        if (added) {
-          entries.push_back({new_id, caption_id, added->text});
-          rows_m.row(rows_m.rows() - 1) = Eigen::Map<const model::RowVec>(added->embedding.data(), m->embed_dim());
+        for (std::size_t i = 0; i < accepted.size(); ++i) {
+          entries.push_back({new_ids[i], accepted[i].id, accepted[i].long_text});
+          rows_m.row(static_cast<Eigen::Index>(keep.size() + i)) = emb.row(static_cast<Eigen::Index>(i));
         }
         publish(m->with_bank(std::make_shared<BankIndex>(m->version, std::move(entries), std::move(rows_m))));
       }
     }
   } catch (const std::exception& e) {
-    log_warn("text bank not updated after a caption change", {{"caption_id", caption_id}, {"detail", e.what()}});
+    log_warn("text bank not updated after a caption change",
+             {{"captions", caption_ids.size()}, {"first", caption_ids.front()}, {"detail", e.what()}});
   }
   maybe_queue_llu("auto");
 }

@@ -1,5 +1,6 @@
 // Curation (operator role): images of the LLU buffer and uploads, captions with
 // revisions, JSONL import/export, the teacher, and the text bank D_T.
+#include <algorithm>
 #include <sstream>
 
 #include "inputs.hpp"
@@ -160,7 +161,12 @@ struct CaptionInput {
   std::string long_text, short_text, source, status;
 };
 
-CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, const std::string& prefix) {
+// `tokens`: the daemon requires tokens, so the caller has an identity. Then
+// "operator:NAME" must name the caller's own token (nobody captions in another's name);
+// "teacher:MODEL" stays allowed (captions from an offline teacher run), with the
+// uploader kept in created_by and the audit log. Open (loopback development) daemons
+// have no identities to check.
+CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, bool tokens, const std::string& prefix) {
   CaptionInput in;
   in.long_text = str_field(j, "long", prefix + "long", true, kMaxLong);
   in.short_text = str_field(j, "short", prefix + "short", true, kMaxShort);
@@ -169,6 +175,10 @@ CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, co
   in.source = str_field(j, "source", prefix + "source", false, kMaxSource, "operator:" + actor);
   if (in.source.rfind("operator:", 0) != 0 && in.source.rfind("teacher:", 0) != 0) {
     bad_request(prefix + "source: expected \"operator:NAME\" or \"teacher:MODEL\"");
+  }
+  if (tokens && in.source.rfind("operator:", 0) == 0 && in.source != "operator:" + actor) {
+    throw HttpError(ErrorKind::kForbidden, prefix + "source: \"" + in.source.substr(0, 80) +
+                                               "\" is not the caller; an operator captions as \"operator:" + actor + "\"");
   }
   // Operators' captions are accepted as given; a teacher's wait for review.
   in.status = str_field(j, "status", prefix + "status", false, 16,
@@ -181,7 +191,7 @@ CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, co
 
 Response add_caption(App& app, Request& req) {
   const auto id = id_param(req);
-  const auto in = caption_input(json_body(req), req.actor, "");
+  const auto in = caption_input(json_body(req), req.actor, app.auth().enabled(), "");
   auto rec = app.db().write([&](store::Connection& c) {
     if (!store::get_image(c, id)) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
     auto r = store::insert_caption(c, id, in.long_text, in.short_text, in.source, in.status, req.actor);
@@ -195,6 +205,11 @@ Response add_caption(App& app, Request& req) {
 
 Response import_captions(App& app, Request& req) {
   if (req.body.empty()) bad_request("body: empty; expected JSONL, one caption a line");
+  // The cap is checked before any line is stored: a refused import leaves nothing behind.
+  constexpr long kMaxLines = 100000;
+  const long lines = static_cast<long>(std::count(req.body.begin(), req.body.end(), '\n')) +
+                     (req.body.back() == '\n' ? 0 : 1);
+  if (lines > kMaxLines) bad_request("body: more than " + std::to_string(kMaxLines) + " lines; nothing was imported");
   std::istringstream in(req.body);
   std::string line;
   int n = 0, ok = 0, created = 0;
@@ -202,15 +217,14 @@ Response import_captions(App& app, Request& req) {
   std::vector<std::int64_t> changed;
   while (std::getline(in, line)) {
     ++n;
-    if (n > 100000) bad_request("body: more than 100000 lines");
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
     const std::string prefix = "line " + std::to_string(n) + ": ";
     nlohmann::json r = {{"line", n}};
     try {
-      auto j = nlohmann::json::parse(line, nullptr, false);
+      auto j = parse_request_json(line, prefix + "JSON");
       if (!j.is_object()) bad_request(prefix + "not a JSON object");
-      const auto cap = caption_input(j, req.actor, prefix);
+      const auto cap = caption_input(j, req.actor, app.auth().enabled(), prefix);
       std::optional<std::int64_t> image_id;
       std::string sha;
       if (field(j, "image_id")) image_id = int_field(j, "image_id", prefix + "image_id", true, 1, INT64_MAX);
@@ -244,7 +258,7 @@ Response import_captions(App& app, Request& req) {
     }
     results.push_back(std::move(r));
   }
-  for (auto id : changed) app.caption_changed(id);
+  app.captions_changed(changed);  // D_T updated once for the whole import
   return Response::json({{"lines", results.size()}, {"ok", ok}, {"created", created},
                          {"failed", static_cast<int>(results.size()) - ok}, {"results", results}},
                         created > 0 ? 201 : 200);
@@ -385,6 +399,11 @@ Response get_bank(App& app, Request&) {
 
 Response rebuild_bank(App& app, Request& req) {
   auto job = app.db().write([&](store::Connection& c) {
+    // One rebuild at a time, as POST /v1/jobs refuses a duplicate: a second would redo
+    // the same work (500 queued in 0.2 s were seen).
+    if (store::job_pending(c, "rebuild_bank")) {
+      throw HttpError(ErrorKind::kConflict, "a rebuild_bank job is already queued or running");
+    }
     const auto id = store::enqueue_job(c, "rebuild_bank", nlohmann::json::object());
     store::audit(c, req.actor, "job.create", "job:" + std::to_string(id), {{"kind", "rebuild_bank"}});
     return *store::get_job(c, id);
