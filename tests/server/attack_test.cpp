@@ -1,0 +1,222 @@
+// What attacking the daemon found (issue "What attacking it found"), each step sent
+// exactly as it was reproduced, and the answer it must now get. Through App::handle
+// (no sockets) unless the step is about the socket layer.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <thread>
+
+#include "daemon_helpers.hpp"
+#include "olivia/server/auth.hpp"
+#include "olivia/store/records.hpp"
+
+namespace olivia::server {
+namespace {
+
+using olivia::test::body_json;
+using olivia::test::call;
+
+struct Daemon {
+  olivia::test::TempDir dir{"olivia-attack"};
+  std::unique_ptr<App> app;
+  std::map<std::string, std::string> tokens;
+  // `with_tokens` (role, name) exist in the store before the daemon starts.
+  explicit Daemon(const std::vector<std::pair<Role, std::string>>& with_tokens = {}, ServerConfig c = {}) {
+    olivia::test::write_lite_model(dir / "v0001", 7);
+    c.data_dir = (dir / "data").string();
+    c.model_dir = (dir / "v0001").string();
+    std::filesystem::create_directories(c.data_dir);
+    if (!with_tokens.empty()) {
+      store::Database db(std::filesystem::path(c.data_dir) / "olivia.db");
+      for (const auto& [role, name] : with_tokens) tokens[name] = TokenAuth::create(db, role, name);
+    }
+    app = std::make_unique<App>(c);
+    app->start_model_load();
+    app->wait_model_load();
+  }
+  std::filesystem::path db_file() const { return dir / "data" / "olivia.db"; }
+};
+
+// Step 2: revoking the only admin token through the API switched authentication off.
+TEST(Attack, RevokingTheLastAdminTokenThroughTheApiIsRefused) {
+  Daemon d({{Role::kAdmin, "only"}});
+  const auto& admin = d.tokens["only"];
+  auto r = call(*d.app, "DELETE", "/v1/tokens/only", "", admin);
+  EXPECT_EQ(r.status, 409) << r.body;
+  EXPECT_EQ(body_json(r)["error"]["type"], "conflict");
+  // Still required, and the admin token still works.
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens").status, 401);
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens", "", admin).status, 200);
+  // With a second admin, the first can go; the mode stays "tokens required".
+  auto created = call(*d.app, "POST", "/v1/tokens", R"({"role": "admin", "name": "second"})", admin);
+  ASSERT_EQ(created.status, 201) << created.body;
+  const std::string second = body_json(created)["token"];
+  EXPECT_EQ(call(*d.app, "DELETE", "/v1/tokens/only", "", admin).status, 200);
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens", "", admin).status, 401);  // revoked: at once
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens").status, 401);
+  EXPECT_EQ(call(*d.app, "POST", "/v1/tokens", R"({"role": "admin", "name": "anyone"})").status, 401);
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens", "", second).status, 200);
+}
+
+// Step 2, the other half: with no live token left (revoked on the host), a daemon that
+// required tokens answers 401, never falls open.
+TEST(Attack, AuthRequiredWithNoLiveTokenAnswers401) {
+  Daemon d({{Role::kAdmin, "only"}});
+  {
+    store::Database other(d.db_file());  // another process's connection, as the CLI has
+    ASSERT_TRUE(TokenAuth::revoke(other, "only"));
+  }
+  d.app->auth().reload();
+  EXPECT_TRUE(d.app->auth().enabled());
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens").status, 401);
+  EXPECT_EQ(call(*d.app, "POST", "/v1/tokens", R"({"role": "admin", "name": "x"})").status, 401);
+  EXPECT_EQ(call(*d.app, "POST", "/v1/models/v0001/activate").status, 401);
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens", "", d.tokens["only"]).status, 401);
+}
+
+// A loopback daemon started without tokens stays open for its life: a token created
+// through the API (by a page the operator visited, say) does not lock the operator out.
+TEST(Attack, TheModeIsDecidedAtStartUp) {
+  Daemon d;
+  EXPECT_FALSE(d.app->auth().enabled());
+  auto created = call(*d.app, "POST", "/v1/tokens", R"({"role": "admin", "name": "late"})");
+  ASSERT_EQ(created.status, 201) << created.body;
+  EXPECT_NE(body_json(created)["note"].get<std::string>().find("restarts"), std::string::npos);
+  EXPECT_FALSE(d.app->auth().enabled());
+  EXPECT_EQ(call(*d.app, "GET", "/v1/tokens").status, 200);
+}
+
+// Step 4: `oliviad token revoke` (another process's write to the store) did not revoke.
+TEST(Attack, RevocationOnTheHostTakesEffectWithinTheRefreshInterval) {
+  Daemon d({{Role::kAdmin, "root"}, {Role::kRobot, "jackal"}});
+  const auto& robot = d.tokens["jackal"];
+  ASSERT_EQ(call(*d.app, "GET", "/v1/models", "", robot).status, 200);
+  {
+    store::Database other(d.db_file());
+    ASSERT_TRUE(TokenAuth::revoke(other, "jackal"));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  int status = 200;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(5)) {
+    status = call(*d.app, "GET", "/v1/models", "", robot).status;
+    if (status == 401) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(status, 401);
+  // The bound is the refresh interval (1 s); 3 s leaves room for a loaded machine.
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(3));
+  // A token created on the host is accepted the same way, without a restart.
+  std::string fresh;
+  {
+    store::Database other(d.db_file());
+    fresh = TokenAuth::create(other, Role::kRobot, "jackal-2");
+  }
+  std::this_thread::sleep_for(TokenAuth::kRefresh + std::chrono::milliseconds(100));
+  EXPECT_EQ(call(*d.app, "GET", "/v1/models", "", fresh).status, 200);
+}
+
+// Step 4, names: the CLI created names the API could not revoke.
+TEST(Attack, TokenNamesAreCheckedForEveryWriter) {
+  olivia::test::TempDir dir("olivia-attack-names");
+  store::Database db(dir / "olivia.db");
+  for (const std::string& bad : std::vector<std::string>{"a/b", "../..", "two\nlines", "", std::string(65, 'x'), "sp ace"}) {
+    EXPECT_THROW(TokenAuth::create(db, Role::kAdmin, bad), Error) << bad;
+  }
+  EXPECT_NO_THROW(TokenAuth::create(db, Role::kAdmin, "ops@site-1.a_b"));
+  EXPECT_EQ(db.read([](store::Connection& c) { return store::list_tokens(c, false); }).size(), 1u);
+}
+
+// Step 3: params nested 50,000 deep killed the process (stack overflow in dump).
+TEST(Attack, DeeplyNestedJsonIsRefusedBeforeParsing) {
+  Daemon d;
+  for (int depth : {50000, 100000}) {
+    const std::string body = R"({"kind": "rebuild_bank", "params": {"x": )" + std::string(depth, '[') +
+                             std::string(depth, ']') + "}}";
+    for (const char* ct : {"application/json", "text/plain"}) {
+      auto r = call(*d.app, "POST", "/v1/jobs", body, "", ct);
+      EXPECT_EQ(r.status, 400) << depth << " " << ct;
+      EXPECT_NE(body_json(r)["error"]["message"].get<std::string>().find("nested deeper than"), std::string::npos)
+          << r.body;
+    }
+  }
+  // At the limit it is an ordinary body.
+  const std::string ok = R"({"kind": "rebuild_bank", "params": {"x": )" + std::string(60, '[') +
+                         std::string(60, ']') + "}}";
+  EXPECT_EQ(call(*d.app, "POST", "/v1/jobs", ok).status, 201);
+  EXPECT_EQ(call(*d.app, "GET", "/healthz").status, 200);
+}
+
+// Step 5: two daemons on one --data both started.
+TEST(Attack, ASecondDaemonOnTheSameDataDirectoryRefusesToStart) {
+  Daemon d;
+  ServerConfig c;
+  c.data_dir = (d.dir / "data").string();
+  c.model_dir = (d.dir / "v0001").string();
+  try {
+    App second(c);
+    FAIL() << "a second App started on the same data directory";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kConflict);
+    EXPECT_NE(std::string(e.what()).find("in use by another oliviad"), std::string::npos) << e.what();
+  }
+  d.app.reset();  // the lock goes with the daemon
+  EXPECT_NO_THROW(App third(c));
+}
+
+// Sets every float of the tensors whose name starts with `prefix` to NaN (the header,
+// shapes and dtypes stay valid).
+void poison_tensors(const std::filesystem::path& file, const std::string& prefix) {
+  std::string bytes = olivia::test::read_file(file);
+  std::uint64_t n = 0;
+  std::memcpy(&n, bytes.data(), 8);
+  const auto header = nlohmann::json::parse(bytes.substr(8, n));
+  int poisoned = 0;
+  for (const auto& [name, info] : header.items()) {
+    if (name.rfind(prefix, 0) != 0) continue;
+    const auto begin = info["data_offsets"][0].get<std::size_t>(), end = info["data_offsets"][1].get<std::size_t>();
+    const float nan = std::nanf("");
+    for (std::size_t off = begin; off < end; off += 4) std::memcpy(&bytes[8 + n + off], &nan, 4);
+    ++poisoned;
+  }
+  ASSERT_GT(poisoned, 0) << "no tensor named " << prefix << "*";
+  olivia::test::write_file(file, bytes);
+}
+
+// Step 6: a version with NaN TPN/TSM weights activated and served null commands.
+TEST(Attack, AVersionWithNonFiniteWeightsNeitherActivatesNorServes) {
+  Daemon d;
+  const auto dir = d.dir / "data" / "models" / "v0002";
+  olivia::test::write_lite_model(dir, 99);
+  poison_tensors(dir / "model.safetensors", "tpn.");
+  d.app->db().write([](store::Connection& c) {
+    store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "poisoned"}}, false, ""});
+  });
+  auto a = call(*d.app, "POST", "/v1/models/v0002/activate");
+  EXPECT_EQ(a.status, 409) << a.body;
+  EXPECT_NE(a.body.find("non-finite"), std::string::npos) << a.body;
+  EXPECT_EQ(d.app->model().get()->version, "v0001");
+  auto p = call(*d.app, "POST", "/v1/plan", olivia::test::plan_body(3, false).dump());
+  ASSERT_EQ(p.status, 200) << p.body;
+  EXPECT_TRUE(body_json(p)["control"]["v"].is_number());
+}
+
+TEST(Attack, PlanOutputsWithNonFiniteNumbersAreDetected) {
+  PlanOutput out;
+  out.image_embedding = model::RowVec::Zero(1, 4);
+  out.trajectories.push_back({{{0, 0, 0}, {0.5, 0, 0}}, 0.5f});
+  EXPECT_TRUE(plan_output_finite(out));
+  for (int k = 0; k < 4; ++k) {
+    PlanOutput bad = out;
+    const double nan = std::nan("");
+    if (k == 0) bad.v = nan;
+    if (k == 1) bad.omega = std::numeric_limits<double>::infinity();
+    if (k == 2) bad.trajectories[0].poses[1][1] = nan;
+    if (k == 3) bad.trajectories[0].score = std::nanf("");
+    EXPECT_FALSE(plan_output_finite(bad)) << k;
+  }
+}
+
+}  // namespace
+}  // namespace olivia::server
