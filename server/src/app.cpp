@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <set>
 
 #include "olivia/model/tensor.hpp"
 #include "olivia/server/log.hpp"
@@ -170,6 +171,45 @@ fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {
   return OLIVIA_DEFAULT_MODEL_DIR;
 }
 
+std::shared_ptr<const ServingModel> App::load_fallback(const std::string& failed, const std::string& reason) {
+  // The active version's ancestors first (what it was fine-tuned from), then every
+  // other stored version, newest first.
+  auto candidates = db_->read([&](store::Connection& c) {
+    std::vector<store::ModelRecord> out;
+    std::set<std::string> seen{failed};
+    auto rec = store::get_model(c, failed);
+    while (rec && rec->parent && !seen.count(*rec->parent)) {
+      seen.insert(*rec->parent);
+      rec = store::get_model(c, *rec->parent);
+      if (rec) out.push_back(*rec);
+    }
+    auto all = store::list_models(c);
+    for (auto it = all.rbegin(); it != all.rend(); ++it) {
+      if (seen.insert(it->version).second) out.push_back(*it);
+    }
+    return out;
+  });
+  log_error("the active model version cannot be loaded; trying the others", {{"version", failed}, {"reason", reason}});
+  for (const auto& rec : candidates) {
+    fs::path dir = rec.dir;
+    if (!dir.is_absolute()) dir = fs::path(config_.data_dir) / dir;
+    try {
+      auto m = load_serving_model(fs::absolute(dir), rec.version);
+      db_->write([&](store::Connection& c) {
+        store::set_active_model(c, rec.version);
+        store::audit(c, "startup", "model.activate", "model:" + rec.version,
+                     {{"fallback_from", failed}, {"reason", reason.substr(0, 500)}});
+      });
+      log_warn("serving a fallback model version", {{"version", rec.version}, {"instead_of", failed}});
+      return m;
+    } catch (const std::exception& e) {
+      log_warn("fallback version cannot be loaded either", {{"version", rec.version}, {"reason", e.what()}});
+    }
+  }
+  throw Error(ErrorKind::kUnavailable, "active version '" + failed + "' cannot be loaded (" + reason +
+                                           ") and no other stored version loads");
+}
+
 void App::start_model_load() {
   wait_model_load();
   loader_ = std::thread([this] {
@@ -178,7 +218,15 @@ void App::start_model_load() {
       bool from_store = false;
       auto dir = fs::absolute(resolve_model_dir(version, from_store));
       auto t0 = std::chrono::steady_clock::now();
-      auto m = load_serving_model(dir, version);
+      std::shared_ptr<const ServingModel> m;
+      try {
+        m = load_serving_model(dir, version);
+      } catch (const std::exception& e) {
+        if (!from_store) throw;  // --model or the default: what the operator asked for, or nothing
+        m = load_fallback(version, e.what());
+        version = m->version;
+        dir = m->dir;
+      }
       if (!from_store) {
         // Register the version (the bundled default or --model) so that fine-tunes have
         // a parent and a rollback target.
@@ -219,6 +267,18 @@ void App::start_model_load() {
 
 void App::wait_model_load() {
   if (loader_.joinable()) loader_.join();
+}
+
+std::string App::storage_problem() {
+  // Probed at most once every 5 s: /readyz may be polled often.
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard lock(state_mu_);
+  if (now - storage_checked_at_ > std::chrono::seconds(5)) {
+    const auto why = blobs_->probe_writable();
+    storage_problem_ = why.empty() ? "" : "blob store not writable (uploads and buffered frames would fail): " + why;
+    storage_checked_at_ = now;
+  }
+  return storage_problem_;
 }
 
 std::string App::not_ready_reason() const {
@@ -289,6 +349,7 @@ Response App::handle(Request& req) {
     res = error_response_for_exception(std::current_exception(), &log_detail);
   }
   res.headers.emplace_back("X-Request-Id", req.request_id);
+  res.headers.emplace_back("X-Content-Type-Options", "nosniff");  // answers are what their type says
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   metrics_.observe_request(route_name, req.method, res.status, ms);
   nlohmann::json fields = {{"request_id", req.request_id}, {"method", req.method}, {"path", req.path},
@@ -306,6 +367,7 @@ void App::register_service_routes() {
                }});
   router_.add({"GET", "/readyz", Role::kNone, "readyz", [this](Request&) {
                  auto reason = not_ready_reason();
+                 if (reason.empty()) reason = storage_problem();
                  if (!reason.empty()) {
                    auto r = error_response(503, "overloaded", reason);
                    return r;

@@ -29,24 +29,40 @@ store::ImageRecord image_or_404(App& app, std::int64_t id) {
   return *img;
 }
 
-// Stores one validated upload; returns (record, created).
-std::pair<store::ImageRecord, bool> store_upload(App& app, ImageUpload& u, const std::optional<std::string>& robot,
-                                                 const std::string& origin, const std::string& actor) {
+// A validated upload without its pixels: what storing it needs (the decoded frame is
+// dropped as soon as it is embedded, so a batch never holds more than one).
+struct CheckedUpload {
+  std::string bytes, sha256, mime;
+  int width = 0, height = 0;
+  std::vector<float> embedding;  // empty when no model is loaded
+};
+
+CheckedUpload check_upload(App& app, std::string bytes, const std::string& name) {
+  auto u = decode_image_upload(std::move(bytes), name, app.config());
+  CheckedUpload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.rgb.width, u.rgb.height, {}};
+  if (auto m = app.model().get()) {
+    const auto e = with_field(name, [&] { return m->embed_image(u.rgb); });
+    out.embedding.assign(e.data(), e.data() + e.size());
+  }
+  return out;
+}
+
+// Stores one checked upload; returns (record, created).
+std::pair<store::ImageRecord, bool> store_upload(App& app, const CheckedUpload& u,
+                                                 const std::optional<std::string>& robot, const std::string& origin,
+                                                 const std::string& actor) {
   if (auto existing = app.db().read([&](store::Connection& c) { return store::find_image_by_sha(c, u.sha256); })) {
     return {*existing, false};
   }
   store::NewImage ni;
   ni.sha256 = u.sha256;
   ni.mime = u.mime;
-  ni.width = u.rgb.width;
-  ni.height = u.rgb.height;
+  ni.width = u.width;
+  ni.height = u.height;
   ni.bytes = static_cast<std::int64_t>(u.bytes.size());
   ni.robot_id = robot;
   ni.origin = origin;
-  if (auto m = app.model().get()) {
-    const auto e = m->embed_image(u.rgb);
-    ni.embedding.assign(e.data(), e.data() + e.size());
-  }
+  ni.embedding = u.embedding;
   app.blobs().put(u.sha256, u.bytes);  // durable before the row that names it
   return app.db().write([&](store::Connection& c) {
     auto [id, created] = store::insert_image(c, ni);
@@ -95,9 +111,10 @@ Response upload_images(App& app, Request& req) {
   if (blobs.size() > static_cast<std::size_t>(app.config().max_batch)) {
     throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
   }
-  // Validate every image before storing any.
-  std::vector<ImageUpload> ups;
-  for (auto& [name, bytes] : blobs) ups.push_back(decode_image_upload(std::move(bytes), name, app.config()));
+  // Validate every image before storing any; each decoded frame is embedded and
+  // dropped before the next is decoded.
+  std::vector<CheckedUpload> ups;
+  for (auto& [name, bytes] : blobs) ups.push_back(check_upload(app, std::move(bytes), name));
   nlohmann::json out = nlohmann::json::array();
   bool any_created = false;
   for (auto& u : ups) {

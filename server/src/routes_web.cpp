@@ -62,7 +62,6 @@ Response serve_file(const fs::path& dir, const std::string& name, const Request&
   }
   res.headers.emplace_back("ETag", etag);
   res.headers.emplace_back("Cache-Control", "no-cache");  // revalidate: a new build shows at once
-  res.headers.emplace_back("X-Content-Type-Options", "nosniff");
   if (extension_of(name) == "html") {
     res.headers.emplace_back("Content-Security-Policy", kCsp);
     res.headers.emplace_back("X-Frame-Options", "DENY");

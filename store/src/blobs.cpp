@@ -2,6 +2,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -86,6 +87,16 @@ std::vector<float> blob_to_floats(const std::string& b) {
   std::vector<float> v(b.size() / sizeof(float));
   if (!v.empty()) std::memcpy(v.data(), b.data(), v.size() * sizeof(float));
   return v;
+}
+
+std::string BlobStore::probe_writable() const {
+  const fs::path probe = root_ / (".probe-" + std::to_string(::getpid()));
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return "cannot create files in " + root_.string() + ": " + std::strerror(errno);
+  const bool wrote = ::write(fd, "x", 1) == 1;
+  ::close(fd);
+  ::unlink(probe.c_str());
+  return wrote ? "" : "cannot write to " + root_.string() + ": " + std::strerror(errno);
 }
 
 }  // namespace olivia::store

@@ -218,5 +218,104 @@ TEST(Attack, PlanOutputsWithNonFiniteNumbersAreDetected) {
   }
 }
 
+// Step 8, each of the smaller findings.
+TEST(Attack, BankRebuildsDoNotQueueWithoutLimit) {
+  Daemon d;
+  const auto first = call(*d.app, "POST", "/v1/bank:rebuild");
+  ASSERT_EQ(first.status, 202) << first.body;
+  int refused = 0;
+  for (int i = 0; i < 20; ++i) refused += call(*d.app, "POST", "/v1/bank:rebuild").status == 409;
+  // The first may have finished meanwhile (then one more is queued); never 20 more.
+  EXPECT_GE(refused, 18);
+}
+
+TEST(Attack, AnImportPastTheLineCapStoresNothing) {
+  Daemon d;
+  auto up = call(*d.app, "POST", "/v1/images",
+                 nlohmann::json{{"image", olivia::test::b64(olivia::test::synthetic_frame(4))}}.dump());
+  ASSERT_EQ(up.status, 201) << up.body;
+  const auto id = body_json(up)["images"][0]["id"].get<std::int64_t>();
+  std::string jsonl;
+  for (int i = 0; i < 100001; ++i) {
+    jsonl += R"({"image_id": )" + std::to_string(id) + R"(, "long": "line )" + std::to_string(i) +
+             R"(", "short": "s"})" + "\n";
+  }
+  auto r = call(*d.app, "POST", "/v1/captions:import", jsonl, "", "application/x-ndjson");
+  EXPECT_EQ(r.status, 400) << r.body.substr(0, 200);
+  EXPECT_NE(r.body.find("nothing was imported"), std::string::npos);
+  EXPECT_EQ(body_json(call(*d.app, "GET", "/v1/captions"))["captions"].size(), 0u);
+}
+
+TEST(Attack, ACaptionCannotClaimAnotherOperator) {
+  Daemon d({{Role::kOperator, "alice"}, {Role::kAdmin, "root"}});
+  auto up = call(*d.app, "POST", "/v1/images",
+                 nlohmann::json{{"image", olivia::test::b64(olivia::test::synthetic_frame(5))}}.dump(), d.tokens["alice"]);
+  ASSERT_EQ(up.status, 201) << up.body;
+  const auto path = "/v1/images/" + std::to_string(body_json(up)["images"][0]["id"].get<std::int64_t>()) + "/captions";
+  auto as = [&](const std::string& source) {
+    return call(*d.app, "POST", path,
+                nlohmann::json{{"long", "a person on the left " + source}, {"short", "left"}, {"source", source}}.dump(),
+                d.tokens["alice"]);
+  };
+  EXPECT_EQ(as("operator:bob").status, 403);
+  EXPECT_EQ(as("operator:alice").status, 201);
+  EXPECT_EQ(as("teacher:gpt-4o").status, 201);  // an offline teacher's caption, uploaded by alice
+  auto own = call(*d.app, "POST", path, R"({"long": "default source", "short": "s"})", d.tokens["alice"]);
+  ASSERT_EQ(own.status, 201);
+  EXPECT_EQ(body_json(own)["source"], "operator:alice");
+}
+
+TEST(Attack, ApiAnswersSayNosniff) {
+  Daemon d;
+  for (const char* path : {"/healthz", "/v1/models", "/v1/nope"}) {
+    auto r = call(*d.app, "GET", path);
+    const bool has = std::any_of(r.headers.begin(), r.headers.end(), [](const auto& h) {
+      return h.first == "X-Content-Type-Options" && h.second == "nosniff";
+    });
+    EXPECT_TRUE(has) << path;
+  }
+}
+
+TEST(Attack, AnUnwritableBlobStoreIsNotReady) {
+  Daemon d;
+  EXPECT_EQ(call(*d.app, "GET", "/readyz").status, 200);
+  const auto blobs = d.dir / "data" / "blobs";
+  std::filesystem::remove_all(blobs);
+  olivia::test::write_file(blobs, "not a directory");  // as root, permission bits would not stop writes
+  std::this_thread::sleep_for(std::chrono::milliseconds(5100));  // past the probe's cache
+  auto r = call(*d.app, "GET", "/readyz");
+  EXPECT_EQ(r.status, 503);
+  EXPECT_NE(r.body.find("blob store not writable"), std::string::npos) << r.body;
+}
+
+TEST(Attack, ACorruptActiveVersionAtStartUpFallsBackToItsParent) {
+  olivia::test::TempDir dir("olivia-attack-fallback");
+  const auto data = dir / "data";
+  olivia::test::write_lite_model(data / "models" / "v0001", 7);
+  olivia::test::write_lite_model(data / "models" / "v0002", 9);
+  {
+    store::Database db(data / "olivia.db");
+    db.write([](store::Connection& c) {
+      store::insert_model(c, {"v0001", "models/v0001", std::nullopt, {}, false, ""});
+      store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {}, false, ""});
+      store::set_active_model(c, "v0002");
+    });
+  }
+  poison_tensors(data / "models" / "v0002" / "model.safetensors", "tsm.");
+  ServerConfig c;
+  c.data_dir = data.string();
+  App app(c);
+  app.start_model_load();
+  app.wait_model_load();
+  ASSERT_TRUE(app.model().get());
+  EXPECT_EQ(app.model().get()->version, "v0001");
+  EXPECT_EQ(call(app, "GET", "/readyz").status, 200);
+  auto active = app.db().read([](store::Connection& conn) { return store::active_model(conn); });
+  ASSERT_TRUE(active);
+  EXPECT_EQ(active->version, "v0001");
+  const auto audit = body_json(call(app, "GET", "/v1/audit"));
+  EXPECT_NE(audit.dump().find("fallback_from"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace olivia::server

@@ -107,6 +107,9 @@ class App {
 
   // Why /readyz is 503, or "" when ready.
   std::string not_ready_reason() const;
+  // "" when the blob store takes writes (probed at most every 5 s), else why not; /readyz
+  // reports it, plans do not wait for it.
+  std::string storage_problem();
 
   const ServerConfig& config() const { return config_; }
   const Router& router() const { return router_; }
@@ -146,6 +149,9 @@ class App {
   void register_feature_routes();
   void register_job_handlers();
   std::filesystem::path resolve_model_dir(std::string& version, bool& from_store) const;
+  // After the store's active version failed to load at start-up: its ancestors, then
+  // the other versions newest first; the first that loads becomes active (audited).
+  std::shared_ptr<const ServingModel> load_fallback(const std::string& failed, const std::string& reason);
   void publish(std::shared_ptr<const ServingModel> m);
 
   ServerConfig config_;
@@ -166,6 +172,8 @@ class App {
   std::atomic<std::uint64_t> request_counter_{0};
   mutable std::mutex state_mu_;
   std::string model_error_ = "model not loaded yet";
+  std::string storage_problem_;
+  std::chrono::steady_clock::time_point storage_checked_at_{};
   std::thread loader_;
 };
 

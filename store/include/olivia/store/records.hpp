@@ -34,6 +34,9 @@ class BlobStore {
   bool exists(const std::string& sha256) const;
   void remove(const std::string& sha256) const;  // no error when missing
   std::filesystem::path path_for(const std::string& sha256) const;  // throws on a bad sha
+  // "" when a file can be created (and removed) under the root now, else why not. A
+  // real write, since permission bits say nothing for root or a read-only mount.
+  std::string probe_writable() const;
 
  private:
   std::filesystem::path root_;
