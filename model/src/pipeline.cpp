@@ -305,9 +305,31 @@ PlanResult Pipeline::plan(const PlanRequest& req) const {
     r.trajectories.push_back(std::move(st));
   }
   r.timings.tsm = ms_since(t);
+  // Goals as robots give them: no trajectory past the goal.
+  const Goal target{req.goal[0], req.goal[1], req.goal[2], req.goal_has_phi};
+  for (auto& st : r.trajectories) r.clamped = clamp_to_goal(st.poses, target, config_.goal) || r.clamped;
+  r.goal = goal_report(target, config_.goal);
+  // The shield (beyond the paper), on request: the best-scored trajectory that passes
+  // no LiDAR point, or a stop.
+  if (req.shield) {
+    std::vector<std::vector<Pose3>> poses;
+    std::vector<float> scores;
+    for (const auto& st : r.trajectories) {
+      poses.push_back(st.poses);
+      scores.push_back(st.score);
+    }
+    r.shield = shield_select(poses, scores, r.selected, req.lidar ? *req.lidar : empty, config_.shield);
+    if (!r.shield.stop) r.selected = r.shield.selected;
+  }
   // NC
-  r.command = pid_follow(r.trajectories[r.selected].poses, config_.tpn.dt, {0, 0, 0}, 0.0, req.v_now,
-                         req.omega_now, config_.controller, nullptr);
+  if (r.shield.stop) {
+    r.command = limit_velocity({0, 0}, req.v_now, req.omega_now, config_.controller);
+  } else if (r.goal.mode != GoalMode::kTrack) {
+    r.command = goal_command(r.goal, target, req.v_now, req.omega_now, config_.controller);
+  } else {
+    r.command = pid_follow(r.trajectories[r.selected].poses, config_.tpn.dt, {0, 0, 0}, 0.0, req.v_now,
+                           req.omega_now, config_.controller, nullptr);
+  }
   r.timings.total = ms_since(t0);
   return r;
 }

@@ -112,6 +112,10 @@ PlanOutput ServingModel::plan(const PlanInput& in, const BankIndex* b) const {
   req.image_embedding = &out.image_embedding;  // encoded once, above
   req.lidar = in.lidar;
   req.goal = in.goal;
+  req.goal_has_phi = in.goal_has_phi;
+  req.v_now = in.v;
+  req.omega_now = in.omega;
+  req.shield = in.shield;
   req.bank = &one;
   const model::PlanResult r = p.plan(req);
   for (const auto& t : r.trajectories) {
@@ -121,6 +125,9 @@ PlanOutput ServingModel::plan(const PlanInput& in, const BankIndex* b) const {
     out.trajectories.push_back(std::move(tr));
   }
   out.selected = r.selected;
+  out.pose_dt = p.config().tpn.dt;
+  out.goal = r.goal;
+  out.shield = r.shield;
   out.v = r.command.v;
   out.omega = r.command.omega;
   out.t_tpn = r.timings.tpn;

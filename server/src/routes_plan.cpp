@@ -3,7 +3,9 @@
 #include <sched.h>
 
 #include <chrono>
+#include <cmath>
 #include <random>
+#include <tuple>
 
 #include "inputs.hpp"
 #include "olivia/server/log.hpp"
@@ -51,34 +53,52 @@ class CpuPin {
   bool pinned_ = false;
 };
 
-std::array<float, 3> goal_from_json(const nlohmann::json& g) {
+struct GoalIn {
+  std::array<float, 3> pose{0, 0, 0};
+  bool has_phi = false;
+};
+
+GoalIn goal_from_json(const nlohmann::json& g) {
+  GoalIn out;
   if (g.is_array()) {
     if (g.size() < 2 || g.size() > 3) bad_request("goal: expected [x, y] or [x, y, phi]");
-    std::array<float, 3> out{0, 0, 0};
     for (std::size_t i = 0; i < g.size(); ++i) {
       if (!g[i].is_number()) bad_request("goal[" + std::to_string(i) + "]: expected a number");
       const double d = g[i].get<double>();
       if (!std::isfinite(d) || std::abs(d) > 1e4) bad_request("goal[" + std::to_string(i) + "]: expected a finite number");
-      out[i] = static_cast<float>(d);
+      out.pose[i] = static_cast<float>(d);
     }
+    out.has_phi = g.size() == 3;
     return out;
   }
   if (!g.is_object()) bad_request("goal: expected an object {x, y, phi}");
-  std::array<float, 3> out{};
   const char* keys[3] = {"x", "y", "phi"};
   for (int i = 0; i < 3; ++i) {
     const double d = num_field(g, keys[i], std::string("goal.") + keys[i], i < 2, 0.0);
     if (std::abs(d) > 1e4) bad_request(std::string("goal.") + keys[i] + ": out of range (|value| <= 10000)");
-    out[static_cast<std::size_t>(i)] = static_cast<float>(d);
+    out.pose[static_cast<std::size_t>(i)] = static_cast<float>(d);
   }
+  out.has_phi = field(g, "phi") != nullptr;
   return out;
 }
 
-// A plan request's inputs, from JSON or multipart.
+// The robot's odometry: {"v": m/s, "omega": rad/s} in the robot frame (REP 103: x
+// forward, omega counter-clockwise). Values past any robot's reach are refused.
+std::pair<double, double> velocity_from_json(const nlohmann::json& j) {
+  if (!j.is_object()) bad_request("velocity: expected an object {v, omega}");
+  const double v = num_field(j, "v", "velocity.v", true, 0.0);
+  const double w = num_field(j, "omega", "velocity.omega", false, 0.0);
+  if (std::abs(v) > 20) bad_request("velocity.v: out of range (|v| <= 20 m/s)");
+  if (std::abs(w) > 20) bad_request("velocity.omega: out of range (|omega| <= 20 rad/s)");
+  return {v, w};
+}
+
 struct PlanBody {
   ImageUpload image;
   model::PointCloud lidar;
-  std::array<float, 3> goal{};
+  GoalIn goal;
+  double v = 0, omega = 0;   // odometry
+  std::optional<bool> shield;  // absent: the daemon's default (--shield)
   std::optional<std::string> robot_id;
   bool store = true;
 };
@@ -100,6 +120,12 @@ PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
     auto gj = parse_request_json(goal, "goal");
     if (gj.is_discarded()) bad_request("goal: malformed JSON");
     b.goal = goal_from_json(gj);
+    if (const auto* vp = req.part("velocity")) {
+      const auto vj = parse_request_json(vp->content, "velocity");
+      if (vj.is_discarded()) bad_request("velocity: malformed JSON");
+      std::tie(b.v, b.omega) = velocity_from_json(vj);
+    }
+    if (const auto sh = part_text(req, "shield"); !sh.empty()) b.shield = !(sh == "false" || sh == "0");
     if (const auto* r = req.part("robot_id")) b.robot_id = r->content.substr(0, 128);
     const auto st = part_text(req, "store");
     b.store = !(st == "false" || st == "0");
@@ -112,9 +138,19 @@ PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
   const auto* g = field(j, "goal");
   if (!g) bad_request("goal: missing (an object {x, y, phi})");
   b.goal = goal_from_json(*g);
+  if (const auto* v = field(j, "velocity")) std::tie(b.v, b.omega) = velocity_from_json(*v);
+  if (field(j, "shield")) b.shield = bool_field(j, "shield", "shield", true);
   if (field(j, "robot_id")) b.robot_id = str_field(j, "robot_id", "robot_id", false, 128);
   b.store = bool_field(j, "store", "store", true);
   return b;
+}
+
+nlohmann::json shield_json(const model::ShieldReport& s) {
+  if (!s.enabled) return {{"enabled", false}};
+  return {{"enabled", true},
+          {"action", s.stop ? "stop" : s.replaced ? "replaced" : "none"},
+          {"original", s.original},
+          {"unsafe", s.unsafe}};
 }
 
 nlohmann::json vec_json(const model::RowVec& v) {
@@ -145,7 +181,11 @@ Response plan(App& app, Request& req) {
   PlanInput in;
   in.image = &b.image.rgb;
   in.lidar = &b.lidar;
-  in.goal = b.goal;
+  in.goal = b.goal.pose;
+  in.goal_has_phi = b.goal.has_phi;
+  in.v = b.v;
+  in.omega = b.omega;
+  in.shield = b.shield.value_or(app.config().shield);
   const auto out = with_field("image", [&] { return m->plan(in); });
   if (!plan_output_finite(out)) {
     // Versions are smoke-planned before they serve; an input can still drive one out of
@@ -178,7 +218,11 @@ Response plan(App& app, Request& req) {
   nlohmann::json trajs = nlohmann::json::array();
   for (const auto& t : out.trajectories) {
     nlohmann::json poses = nlohmann::json::array();
-    for (const auto& p : t.poses) poses.push_back({p[0], p[1], p[2]});
+    for (std::size_t j = 0; j < t.poses.size(); ++j) {
+      const auto& p = t.poses[j];
+      // x, y, phi, t (s; to the microsecond: the model's dt is a float)
+      poses.push_back({p[0], p[1], p[2], std::round(static_cast<double>(j) * out.pose_dt * 1e6) / 1e6});
+    }
     trajs.push_back({{"poses", poses}, {"score", t.score}});
   }
   nlohmann::json context = nullptr;
@@ -201,6 +245,12 @@ Response plan(App& app, Request& req) {
                          {"trajectories", trajs},
                          {"selected", out.selected},
                          {"control", {{"v", out.v}, {"omega", out.omega}}},
+                         {"goal",
+                          {{"distance", out.goal.distance},
+                           {"bearing", out.goal.bearing},
+                           {"mode", model::goal_mode_name(out.goal.mode)},
+                           {"reached", out.goal.reached()}}},
+                         {"shield", shield_json(out.shield)},
                          {"context", context},
                          {"image_id", image_id ? nlohmann::json(*image_id) : nlohmann::json()},
                          {"image_sha256", b.image.sha256},

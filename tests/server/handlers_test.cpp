@@ -38,7 +38,7 @@ TEST(Handlers, PlanAnswersTrajectoriesControlAndContext) {
   EXPECT_EQ(j["model_version"], "v0001");
   ASSERT_EQ(j["trajectories"].size(), 5u);
   EXPECT_EQ(j["trajectories"][0]["poses"].size(), 11u);
-  EXPECT_EQ(j["trajectories"][0]["poses"][0], nlohmann::json::array({0.0, 0.0, 0.0}));
+  EXPECT_EQ(j["trajectories"][0]["poses"][0], nlohmann::json::array({0.0, 0.0, 0.0, 0.0}));  // x, y, phi, t
   EXPECT_GE(j["selected"].get<int>(), 0);
   EXPECT_LT(j["selected"].get<int>(), 5);
   EXPECT_TRUE(j["control"]["v"].is_number());
@@ -54,6 +54,61 @@ TEST(Handlers, PlanAnswersTrajectoriesControlAndContext) {
   EXPECT_EQ(imgs["images"][0]["sha256"], j["image_sha256"]);
   EXPECT_EQ(imgs["images"][0]["origin"], "plan");
   EXPECT_EQ(imgs["images"][0]["robot_id"], "jackal-3");
+}
+
+// The robot's side: odometry in, timed poses, the goal's state and the shield out.
+TEST(Handlers, PlanTakesOdometryAndAnswersTimedPosesTheGoalAndTheShield) {
+  LocalApp l;
+  auto body = olivia::test::plan_body(2, false);
+  body["velocity"] = {{"v", 0.8}, {"omega", 0.0}};
+  body["shield"] = false;
+  auto j = body_json(call(*l.app, "POST", "/v1/plan", body.dump()));
+  ASSERT_TRUE(j["control"]["v"].is_number()) << j.dump();
+  // From 0.8 m/s the command is within a_max * control_dt (0.1 m/s) of it; from rest
+  // it could never exceed 0.1.
+  EXPECT_GE(j["control"]["v"].get<double>(), 0.7 - 1e-6);
+  EXPECT_LE(j["control"]["v"].get<double>(), 0.9 + 1e-6);
+  for (const auto& t : j["trajectories"]) {
+    for (std::size_t p = 0; p < t["poses"].size(); ++p) EXPECT_NEAR(t["poses"][p][3].get<double>(), 0.4 * p, 1e-9);
+  }
+  EXPECT_EQ(j["goal"]["mode"], "track");
+  EXPECT_EQ(j["goal"]["reached"], false);
+  EXPECT_NEAR(j["goal"]["distance"].get<double>(), std::hypot(4.0, 0.5), 1e-6);
+  EXPECT_EQ(j["shield"]["enabled"], false);
+
+  // A robot boxed in by LiDAR points closer than its radius: the shield (on by default)
+  // finds no safe trajectory and brakes within the limits.
+  auto boxed = olivia::test::plan_body(2, false);
+  boxed["lidar"] = {{"format", "xyz_f32"},
+                    {"data", olivia::test::b64(olivia::test::xyz_bytes(olivia::test::ring_points(64, 0.2f)))}};
+  boxed["velocity"] = {{"v", 0.5}, {"omega", 0.0}};
+  auto s = body_json(call(*l.app, "POST", "/v1/plan", boxed.dump()));
+  EXPECT_EQ(s["shield"]["enabled"], true);
+  EXPECT_EQ(s["shield"]["action"], "stop");
+  EXPECT_EQ(s["shield"]["unsafe"].size(), 5u);
+  EXPECT_NEAR(s["control"]["v"].get<double>(), 0.4, 1e-6);
+
+  // At the goal: reached, and the command comes to rest.
+  auto at = olivia::test::plan_body(2, false);
+  at["goal"] = {{"x", 0.05}, {"y", 0.0}};
+  at["velocity"] = {{"v", 0.05}, {"omega", 0.0}};
+  auto g = body_json(call(*l.app, "POST", "/v1/plan", at.dump()));
+  EXPECT_EQ(g["goal"]["reached"], true);
+  EXPECT_NEAR(g["control"]["v"].get<double>(), 0.0, 1e-9);
+  for (const auto& t : g["trajectories"]) {  // nothing past a goal 5 cm ahead
+    for (const auto& p : t["poses"]) EXPECT_LE(std::hypot(p[0].get<double>(), p[1].get<double>()), 0.05 + 0.15 + 1e-6);
+  }
+  // Behind: a turn in place.
+  auto behind = olivia::test::plan_body(2, false);
+  behind["goal"] = {{"x", -3.0}, {"y", 0.0}};
+  auto b = body_json(call(*l.app, "POST", "/v1/plan", behind.dump()));
+  EXPECT_EQ(b["goal"]["mode"], "turn_to_goal");
+  EXPECT_NEAR(b["control"]["v"].get<double>(), 0.0, 1e-9);
+  EXPECT_GT(std::abs(b["control"]["omega"].get<double>()), 0.0);
+  // Odometry out of any robot's reach is a 400.
+  auto bad = olivia::test::plan_body(2, false);
+  bad["velocity"] = {{"v", 1e6}};
+  EXPECT_EQ(call(*l.app, "POST", "/v1/plan", bad.dump()).status, 400);
 }
 
 TEST(Handlers, PlanWithStoreFalseOrSampledOutLeavesTheBufferAlone) {

@@ -34,6 +34,7 @@
 #include "olivia/model/preprocess.hpp"
 #include "olivia/model/text_bank.hpp"
 #include "olivia/model/tokenizer.hpp"
+#include "olivia/model/safety.hpp"
 #include "olivia/model/tpn.hpp"
 #include "olivia/model/tsm.hpp"
 
@@ -54,6 +55,8 @@ struct PipelineConfig {
   TpnConfig tpn;
   TsmConfig tsm;
   ControllerConfig controller;
+  GoalConfig goal;      // goals as robots give them (safety.hpp)
+  ShieldConfig shield;  // the safety shield, when a request asks for it
   InputMask inputs;
   int context_length = 248;  // tokenizer
   int image_size = 64;       // preprocessing (from the CLIP config)
@@ -68,7 +71,9 @@ struct PlanRequest {
   const PointCloud* lidar = nullptr;          // robot frame, metres (nullptr: empty)
   std::array<float, 3> goal{0, 0, 0};         // x, y, phi in the robot frame
   const TextBank* bank = nullptr;             // nullptr: the version's own bank
-  double v_now = 0, omega_now = 0;            // current command (acceleration limits)
+  double v_now = 0, omega_now = 0;            // the robot's velocity now (odometry; REP 103)
+  bool goal_has_phi = false;                  // arrive with heading goal[2]
+  bool shield = false;                        // veto trajectories that pass LiDAR points
 };
 
 struct PlanTimings {  // milliseconds
@@ -88,7 +93,10 @@ struct PlanResult {
   float caption_similarity = 0;     // cosine
   std::vector<ScoredTrajectory> trajectories;  // K
   int selected = 0;                 // argmax score
-  VelocityCommand command;          // (v, omega) from the NC
+  VelocityCommand command;          // (v, omega) from the NC, or the goal / shield command
+  GoalReport goal;                  // distance, bearing, mode (reached, ...)
+  ShieldReport shield;              // enabled = false when the request did not ask for it
+  bool clamped = false;             // some trajectory was cut at the goal
   PlanTimings timings;
 };
 

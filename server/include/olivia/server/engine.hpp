@@ -18,6 +18,7 @@
 #include "olivia/model/error.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
+#include "olivia/model/safety.hpp"
 #include "olivia/model/tokenizer.hpp"
 
 namespace olivia::model {
@@ -61,6 +62,9 @@ struct PlanInput {
   const model::RgbImage* image = nullptr;
   const model::PointCloud* lidar = nullptr;
   std::array<float, 3> goal{0, 0, 0};
+  bool goal_has_phi = false;      // arrive with heading goal[2]
+  double v = 0, omega = 0;        // the robot's velocity now (odometry, robot frame)
+  bool shield = false;            // the safety shield (model/safety.hpp)
 };
 
 struct PlanOutput {
@@ -74,6 +78,9 @@ struct PlanOutput {
   std::vector<Trajectory> trajectories;
   int selected = 0;
   double v = 0, omega = 0;
+  double pose_dt = 0.4;           // s between poses (pose j at t = j * pose_dt)
+  model::GoalReport goal;
+  model::ShieldReport shield;
   // milliseconds
   double t_image_encoder = 0, t_retrieve = 0, t_tpn = 0, t_tsm = 0;
 };
