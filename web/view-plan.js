@@ -207,6 +207,8 @@ export async function render(main) {
   const fmt = h('select', { id: 'plan-lidar-format' }, ['auto', 'xyz_f32', 'pcd', 'points'].map((f) => h('option', { value: f }, f === 'points' ? 'JSON points' : f)));
   const num = (id, v, step = '0.1') => h('input', { type: 'number', id, value: v, step, required: true, class: 'num' });
   const gx = num('goal-x', '4.0'), gy = num('goal-y', '0.5'), gphi = num('goal-phi', '0.0', '0.05');
+  const vel = num('vel-v', '0.0', '0.05'), omega = num('vel-omega', '0.0', '0.05');
+  const shield = h('input', { type: 'checkbox', id: 'plan-shield', checked: true });
   const robot = h('input', { type: 'text', id: 'plan-robot', placeholder: 'console', class: 'short-input' });
   const store = h('input', { type: 'checkbox', id: 'plan-store', checked: false });
   const submit = gate(h('button', { type: 'submit', class: 'primary', id: 'plan-submit' }, 'Plan'), 'POST', '/v1/plan');
@@ -217,7 +219,10 @@ export async function render(main) {
     h('div', { class: 'field' }, h('label', { for: 'plan-lidar-format' }, 'LiDAR format'), fmt),
     h('fieldset', { class: 'goal' }, h('legend', {}, 'Goal in the robot frame (m, m, rad)'),
       h('label', { for: 'goal-x' }, 'x'), gx, h('label', { for: 'goal-y' }, 'y'), gy, h('label', { for: 'goal-phi' }, 'φ'), gphi),
+    h('fieldset', { class: 'goal' }, h('legend', {}, 'Robot velocity now (odometry: m/s, rad/s)'),
+      h('label', { for: 'vel-v' }, 'v'), vel, h('label', { for: 'vel-omega' }, 'ω'), omega),
     h('div', { class: 'field' }, h('label', { for: 'plan-robot' }, 'Robot id'), robot),
+    h('div', { class: 'field check' }, shield, h('label', { for: 'plan-shield' }, 'Safety shield (veto trajectories through LiDAR points)')),
     h('div', { class: 'field check' }, store, h('label', { for: 'plan-store' }, 'Keep the frame in the LLU buffer')),
     h('div', { class: 'actions' }, submit), formError);
 
@@ -261,6 +266,10 @@ export async function render(main) {
         legend,
         h('dl', { class: 'meta' },
           h('dt', {}, 'control'), h('dd', {}, `v ${fmtNum(plan.control && plan.control.v, 3)} m/s · ω ${fmtNum(plan.control && plan.control.omega, 3)} rad/s`),
+          h('dt', {}, 'goal'), h('dd', {}, plan.goal ? `${fmtNum(plan.goal.distance, 2)} m · ${plan.goal.mode}${plan.goal.reached ? ' (reached)' : ''}` : '—'),
+          h('dt', {}, 'shield'), h('dd', { id: 'plan-shield-state' }, !plan.shield ? '—' : !plan.shield.enabled ? 'off'
+            : plan.shield.action === 'none' ? 'on · the selected trajectory is clear'
+              : plan.shield.action === 'stop' ? 'on · no trajectory is clear: stop' : `on · replaced τ${plan.shield.original} (it passes a LiDAR point)`),
           h('dt', {}, 'model'), h('dd', { class: 'mono' }, plan.model_version || '—'),
           h('dt', {}, 'context'), h('dd', {}, ctx.caption ? `“${ctx.caption}” (similarity ${fmtNum(ctx.similarity, 2)})` : '—'),
           h('dt', {}, 'buffered as'), h('dd', {}, plan.image_id ? h('a', { href: `#/buffer/${plan.image_id}` }, `image #${plan.image_id}`) : '—'),
@@ -276,7 +285,8 @@ export async function render(main) {
     try {
       const lidar = lidarInput.files[0] ? await readLidar(lidarInput.files[0], fmt.value) : { field: { points: [] }, points: [] };
       const goal = { x: Number(gx.value), y: Number(gy.value), phi: Number(gphi.value) };
-      const body = { image: await toBase64(file), lidar: lidar.field, goal, store: store.checked };
+      const body = { image: await toBase64(file), lidar: lidar.field, goal, store: store.checked,
+        velocity: { v: Number(vel.value), omega: Number(omega.value) }, shield: shield.checked };
       if (robot.value.trim()) body.robot_id = robot.value.trim();
       submit.disabled = true;
       const plan = await sendJson('POST', '/v1/plan', body);

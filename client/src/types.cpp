@@ -195,11 +195,12 @@ json Lidar::to_json() const {
 }
 
 json PlanRequest::to_json() const {
-  json j = {{"image", base64_encode(image)},
-            {"lidar", lidar.to_json()},
-            {"goal", {{"x", goal.x}, {"y", goal.y}, {"phi", goal.phi}}},
-            {"store", store}};
+  json g = {{"x", goal.x}, {"y", goal.y}};
+  if (goal.has_phi) g["phi"] = goal.phi;
+  json j = {{"image", base64_encode(image)}, {"lidar", lidar.to_json()}, {"goal", g}, {"store", store}};
   if (!robot_id.empty()) j["robot_id"] = robot_id;
+  if (velocity) j["velocity"] = {{"v", velocity->v}, {"omega", velocity->omega}};
+  if (shield) j["shield"] = *shield;
   return j;
 }
 
@@ -225,6 +226,7 @@ PlanResult PlanResult::from_json(const json& j) {
     for (const auto& p : t.value("poses", json::array())) {
       if (!p.is_array() || p.size() < 3) bad("plan: a pose is not [x, y, phi]");
       tr.poses.push_back({p[0].get<double>(), p[1].get<double>(), p[2].get<double>()});
+      if (p.size() >= 4 && p[3].is_number()) tr.times.push_back(p[3].get<double>());
     }
     r.trajectories.push_back(std::move(tr));
   }
@@ -232,6 +234,15 @@ PlanResult PlanResult::from_json(const json& j) {
   auto control = obj(j, "control");
   r.v = num(control, "v");
   r.omega = num(control, "omega");
+  const auto goal = obj(j, "goal");
+  r.goal.distance = num(goal, "distance");
+  r.goal.bearing = num(goal, "bearing");
+  r.goal.mode = str(goal, "mode");
+  r.goal.reached = goal.value("reached", false);
+  const auto shield = obj(j, "shield");
+  r.shield.enabled = shield.value("enabled", false);
+  r.shield.action = str(shield, "action");
+  r.shield.original = static_cast<int>(int64(shield, "original", -1));
   auto ctx = obj(j, "context");
   r.context.caption_id = opt_int64(ctx, "caption_id");
   r.context.caption = str(ctx, "caption");

@@ -71,7 +71,11 @@ TEST_F(RemoteCli, PlanTableMarksTheSelectedTrajectory) {
 TEST_F(RemoteCli, UsageErrorsExit2) {
   EXPECT_EQ(olivia(with_server({"plan", "--image", "x.png"})).first, 2);
   EXPECT_EQ(olivia(with_server({"plan", "--image", (dir / "frame.png").string(), "--lidar",
-                                (dir / "scan.json").string(), "--goal", "4,0.5"}))
+                                (dir / "scan.json").string(), "--goal", "4"}))
+                .first,
+            2);  // x,y[,phi]: phi is optional, y is not
+  EXPECT_EQ(olivia(with_server({"plan", "--image", (dir / "frame.png").string(), "--lidar",
+                                (dir / "scan.json").string(), "--goal", "4,0.5", "--velocity", "0.5"}))
                 .first,
             2);
   EXPECT_EQ(olivia(with_server({"captions", "review", "--id", "1"})).first, 2);

@@ -17,6 +17,12 @@ namespace olivia::client {
 
 struct Goal {
   double x = 0, y = 0, phi = 0;  // robot frame, metres and radians (REP 103)
+  bool has_phi = true;           // false: any heading at the goal (phi is not sent)
+};
+
+// The robot's odometry: linear and angular velocity in the robot frame (REP 103).
+struct Velocity {
+  double v = 0, omega = 0;  // m/s, rad/s
 };
 
 // LiDAR in one of the accepted forms: points, or encoded bytes ("xyz_f32" | "pcd").
@@ -37,12 +43,27 @@ struct PlanRequest {
   Goal goal;
   std::string robot_id;  // optional
   bool store = true;     // keep the frame in the LLU buffer
+  std::optional<Velocity> velocity;  // the robot's odometry; absent: at rest
+  std::optional<bool> shield;        // absent: the daemon's default (--shield, on)
   nlohmann::json to_json() const;
 };
 
 struct Trajectory {
   std::vector<std::array<double, 3>> poses;  // 11 x (x, y, phi)
+  std::vector<double> times;                 // t (s) of each pose, from the plan's time
   double score = 0;
+};
+
+struct PlanGoal {
+  double distance = 0, bearing = 0;
+  std::string mode;  // track | turn_to_goal | align | reached
+  bool reached = false;
+};
+
+struct PlanShield {
+  bool enabled = false;
+  std::string action;  // none | replaced | stop
+  int original = -1;   // the TSM's choice before the shield
 };
 
 struct PlanContext {
@@ -56,6 +77,8 @@ struct PlanResult {
   std::vector<Trajectory> trajectories;  // K = 5
   int selected = -1;
   double v = 0, omega = 0;  // the velocity command
+  PlanGoal goal;
+  PlanShield shield;
   PlanContext context;
   std::optional<std::int64_t> image_id;  // when the frame was buffered
   std::map<std::string, double> timing_ms;
