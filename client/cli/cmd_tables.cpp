@@ -4,7 +4,9 @@
 //             Hausdorff, PSV(0.25 m)}.
 //   Table II: OLiVia-Nav and its ablations (models trained with that input zeroed),
 //             each before and after one LLU update (Eq. 4 on F_I and F_T, TPN/TSM
-//             frozen, |B| = 50, i_t = 1), on a held-out scenario family.
+//             frozen, |B| = 50), on a held-out scenario family. The update is the
+//             daemon's llu_update: model::llu_update with the same FineTuneSettings
+//             (model/finetune.hpp), and the daemon's quality gate is reported.
 // `olivia eval --table1 | --table2` runs the same (tables.hpp).
 #include <algorithm>
 #include <atomic>
@@ -20,8 +22,7 @@
 #include "tables.hpp"
 #include "olivia/model/error.hpp"
 #include "model_planner.hpp"
-#include "olivia/model/losses.hpp"
-#include "olivia/model/optim.hpp"
+#include "olivia/model/finetune.hpp"
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/camera.hpp"
 #include "olivia/sim/expert.hpp"
@@ -40,8 +41,8 @@ struct TablesArgs {
   unsigned long long seed_first = 1000, seed_last = 1009;
   std::string held_out = "yield_to_vulnerable";
   unsigned long long buffer_seed = 500;
-  int buffer = 50, llu_epochs = 10;
-  float llu_lr = 1e-4f;
+  int buffer = 50;
+  model::FineTuneSettings llu;  // the daemon's defaults; --llu-lr and --llu-steps override
   int jobs = 2;
 };
 
@@ -142,28 +143,26 @@ Buffer make_buffer(const model::Pipeline& p, const TablesArgs& a) {
   return b;
 }
 
-// One LLU update (paper IV-E, Eq. 4): F_I and F_T fine-tuned on the buffer with the
+// One LLU update (paper IV-E, Eq. 4) exactly as the daemon's llu_update job runs it
+// (model::llu_update, the same settings): F_I and F_T fine-tuned on the buffer with the
 // SIT loss (negatives = the buffer's captions, temperature from logit_scale, frozen),
-// then D_T rebuilt with the new F_T over the old bank plus the buffer's captions.
+// then D_T rebuilt with the new F_T over the old bank plus the buffer's captions. The
+// daemon's quality gate (no probe set here: nothing was trained on before) is printed;
+// the daemon would not ship an update that fails it.
 std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, const Buffer& b, const TablesArgs& a) {
   auto clip = std::make_shared<model::ClipModel>(p.clip());
-  model::ParamList ps = clip->parameters();
-  clip->logit_scale.requires_grad = false;
-  const auto rows = p.tokenize(b.captions);
-  model::AdamW opt({a.llu_lr, 0.9f, 0.999f, 1e-8f, 0.01f});
-  for (int e = 0; e < a.llu_epochs; ++e) {
-    model::zero_grads(ps);
-    model::ImageEncoder::Cache ic;
-    model::TextEncoder::Cache tc;
-    const model::Mat img = clip->visual.forward(b.images, b.n, &ic);
-    const model::Mat txt = clip->text.forward(rows, &tc);
-    const auto r = model::sit_loss(img, txt, clip->logit_scale.value(0, 0), true);
-    clip->visual.backward(r.d_image, ic);
-    clip->text.backward(r.d_text, tc);
-    model::clip_grad_norm(ps, 1.0);
-    opt.step(ps);
-    std::cerr << "llu epoch " << e + 1 << " SIT loss " << r.loss << "\n";
-  }
+  model::CaptionedImages batch;
+  batch.images = b.images;
+  batch.long_tokens = p.tokenize(b.captions);
+  batch.n = b.n;
+  const model::RetrievalScore before = model::evaluate_retrieval(*clip, batch);
+  model::llu_update(*clip, batch, a.llu, [](int step, double loss) {
+    std::cerr << "llu step " << step << " SIT loss " << loss << "\n";
+  });
+  const model::RetrievalScore after = model::evaluate_retrieval(*clip, batch);
+  const model::LluGate gate = model::llu_gate(before, after, {}, {}, 0, a.llu);
+  std::cerr << "llu gate " << (gate.passed() ? "passed" : "REJECTED (" + gate.reason() + ")") << ": loss "
+            << before.loss << " -> " << after.loss << ", top-1 " << before.top1 << " -> " << after.top1 << "\n";
   std::vector<std::string> bank = p.bank().captions();
   bank.insert(bank.end(), b.captions.begin(), b.captions.end());
   return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
@@ -231,8 +230,8 @@ int run_tables(const std::vector<std::string>& args) {
       a.seed_last = d == std::string::npos ? a.seed_first : std::stoull(s.substr(d + 2));
     } else if (k == "--held-out") a.held_out = v();
     else if (k == "--buffer") a.buffer = std::stoi(v());
-    else if (k == "--llu-epochs") a.llu_epochs = std::stoi(v());
-    else if (k == "--llu-lr") a.llu_lr = std::stof(v());
+    else if (k == "--llu-steps" || k == "--llu-epochs") a.llu.llu_steps = std::stoi(v());  // full-batch steps
+    else if (k == "--llu-lr") a.llu.lr = std::stof(v());
     else if (k == "--jobs") a.jobs = std::stoi(v());
     else throw Error(ErrorKind::kInvalidArgument, "unknown flag " + k);
   }
@@ -246,10 +245,12 @@ int run_tables(const std::vector<std::string>& args) {
 OLIVIA_CLI_COMMAND("tables", "reproduce the paper's Table I / Table II in the closed-loop harness",
                    "olivia tables --table1|--table2 [--model DIR] [--ablation 'w/o E_I=DIR' ...] [--zeroed-ablations]\n"
                    "              [--seeds 1000..1009] [--held-out FAMILY] [--buffer 50]\n"
-                   "              [--llu-epochs 10] [--llu-lr 1e-4] [--jobs 2]\n"
+                   "              [--llu-steps 30] [--llu-lr 1e-5] [--jobs 2]\n"
                    "Seeds are held out from training (training data uses seeds 0..N-1).\n"
                    "--zeroed-ablations adds w/o E_I, E_T, E_L as the full model with that input zeroed\n"
-                   "at inference (not retrained). Same as `olivia eval --table1|--table2 ...`.",
+                   "at inference (not retrained). The LLU is the daemon's llu_update with its defaults\n"
+                   "(oliviad --llu-steps, --llu-lr; --llu-epochs is the old name of --llu-steps).\n"
+                   "Same as `olivia eval --table1|--table2 ...`.",
                    run_tables);
 
 }  // namespace olivia::cli

@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "olivia/model/error.hpp"
+#include "olivia/model/finetune.hpp"
 #include "olivia/model/losses.hpp"
 #include "olivia/model/optim.hpp"
 #include "olivia/model/safetensors.hpp"
@@ -33,11 +34,26 @@ std::vector<std::vector<std::int32_t>> token_rows(const model::Tokenizer& tok,
 
 namespace {
 
-// The epoch loop shared by the stages. step(batch) trains on one batch of sample
-// indices and returns its loss; validate() returns the validation loss.
+// One optimiser step on one batch of sample indices at learning rate `lr`; returns the
+// batch's loss.
+using Update = std::function<double(const std::vector<int>& batch, model::AdamW& opt, float lr)>;
+
+// The update of a stage whose step(batch) only accumulates gradients (TPN, TSM): grads
+// zeroed, step, the global grad norm clipped to 1, AdamW.
+Update gradient_update(const ParamList& params, std::function<double(const std::vector<int>&)> step) {
+  return [params, step = std::move(step)](const std::vector<int>& idx, model::AdamW& opt, float lr) {
+    model::zero_grads(params);
+    const double loss = step(idx);
+    model::clip_grad_norm(params, 1.0);
+    opt.step(params, lr);
+    return loss;
+  };
+}
+
+// The epoch loop shared by the stages. update(batch, opt, lr) takes one optimiser step
+// and returns the batch's loss; validate() returns the validation loss.
 nlohmann::json run_stage(const std::string& name, const ParamList& params, std::vector<int> train,
-                         const StageOptions& o, const StageContext& ctx,
-                         const std::function<double(const std::vector<int>&)>& step,
+                         const StageOptions& o, const StageContext& ctx, const Update& update,
                          const std::function<double()>& validate) {
   namespace fs = std::filesystem;
   fs::create_directories(ctx.checkpoints);
@@ -81,11 +97,8 @@ nlohmann::json run_stage(const std::string& name, const ParamList& params, std::
       const auto lo = static_cast<std::size_t>(b) * bs;
       const std::vector<int> idx(train.begin() + static_cast<std::ptrdiff_t>(lo),
                                  train.begin() + static_cast<std::ptrdiff_t>(std::min(train.size(), lo + bs)));
-      model::zero_grads(params);
-      const double loss = step(idx);
+      const double loss = update(idx, opt, sched.lr(gstep++));
       if (!std::isfinite(loss)) throw model::ModelError(ErrorKind::kInternal, name + ": loss diverged");
-      model::clip_grad_norm(params, 1.0);
-      opt.step(params, sched.lr(gstep++));
       sum += loss;
       bar.update(static_cast<std::size_t>(b + 1), sum / (b + 1));
       if (o.minutes > 0 && (now_seconds() - t0) / 60.0 > o.minutes) {
@@ -128,6 +141,9 @@ std::vector<float> gather_images(const TrainData& d, const std::vector<int>& idx
 
 }  // namespace
 
+// Stage 1: Eq. 3 with the fine-tuning module's step (model/finetune.hpp): the same loss
+// settings, grad clipping and logit-scale clamp as the daemon's train job; the optimiser
+// (lr, weight decay, cosine schedule) is this stage's, as it distils from scratch.
 nlohmann::json train_sc_clip(model::ClipModel& clip, const model::Tokenizer& tok, const TrainData& d,
                              const StageOptions& o, const StageContext& ctx, int max_tokens) {
   const int context = std::min(max_tokens, clip.config().context_length);
@@ -138,26 +154,24 @@ nlohmann::json train_sc_clip(model::ClipModel& clip, const model::Tokenizer& tok
   }
   const auto tl = token_rows(tok, longs, context), ts = token_rows(tok, shorts, context);
   ParamList ps = clip.parameters();
-  model::ScClipLossConfig lc;
-  lc.label_smoothing = 0.1f;
+  model::FineTuneSettings settings;
+  settings.lr = o.lr;
+  settings.weight_decay = o.weight_decay;
   auto pick = [](const std::vector<std::vector<std::int32_t>>& rows, const std::vector<int>& idx) {
     std::vector<std::vector<std::int32_t>> out;
     for (int i : idx) out.push_back(rows[i]);
     return out;
   };
-  auto step = [&](const std::vector<int>& idx) {
-    model::ImageEncoder::Cache ic;
-    model::TextEncoder::Cache lc1, sc1;
-    const Mat img = clip.visual.forward(gather_images(d, idx), static_cast<int>(idx.size()), &ic);
-    const Mat el = clip.text.forward(pick(tl, idx), &lc1);
-    const Mat es = clip.text.forward(pick(ts, idx), &sc1);
-    const auto r = model::sc_clip_loss(img, el, es, clip.logit_scale.value(0, 0), lc);
-    clip.visual.backward(r.d_image, ic);
-    clip.text.backward(r.d_text_long, lc1);
-    clip.text.backward(r.d_text_short, sc1);
-    clip.logit_scale.grad(0, 0) += static_cast<float>(r.d_logit_scale);
-    clip.logit_scale.value(0, 0) = std::min(clip.logit_scale.value(0, 0), std::log(100.0f));
-    return r.loss;
+  auto batch = [&](const std::vector<int>& idx) {
+    model::CaptionedImages b;
+    b.images = gather_images(d, idx);
+    b.long_tokens = pick(tl, idx);
+    b.short_tokens = pick(ts, idx);
+    b.n = static_cast<int>(idx.size());
+    return b;
+  };
+  auto update = [&](const std::vector<int>& idx, model::AdamW& opt, float lr) {
+    return model::sc_clip_step(clip, opt, batch(idx), settings, lr);
   };
   auto validate = [&]() {
     double sum = 0;
@@ -168,13 +182,13 @@ nlohmann::json train_sc_clip(model::ClipModel& clip, const model::Tokenizer& tok
       if (idx.size() < 2) continue;
       const Mat img = clip.visual.encode(gather_images(d, idx), static_cast<int>(idx.size()));
       const auto r = model::sc_clip_loss(img, clip.text.encode(pick(tl, idx)), clip.text.encode(pick(ts, idx)),
-                                         clip.logit_scale.value(0, 0), lc);
+                                         clip.logit_scale.value(0, 0), settings.sc_clip_loss());
       sum += r.loss;
       ++n;
     }
     return n ? sum / n : 0.0;
   };
-  return run_stage("sc_clip", ps, d.train, o, ctx, step, validate);
+  return run_stage("sc_clip", ps, d.train, o, ctx, update, validate);
 }
 
 Mat embed_all_images(const model::ClipModel& clip, const TrainData& d) {
@@ -254,7 +268,7 @@ nlohmann::json train_tpn(model::Tpn& tpn, const Mat& emb, const TrainData& d, co
     last_ade = ade / n;
     return sum / n;
   };
-  nlohmann::json st = run_stage("tpn", ps, all_of(d.train), o, ctx, step, validate);
+  nlohmann::json st = run_stage("tpn", ps, all_of(d.train), o, ctx, gradient_update(ps, step), validate);
   validate();
   st["val_min_ade_m"] = last_ade;
   return st;
@@ -329,7 +343,7 @@ nlohmann::json train_tsm(model::Tsm& tsm, const model::Tpn& tpn, const Mat& emb,
     sel_ade = ade / static_cast<double>(s.rows());
     return loss;
   };
-  nlohmann::json st = run_stage("tsm", ps, d.train, o, ctx, step, validate);
+  nlohmann::json st = run_stage("tsm", ps, d.train, o, ctx, gradient_update(ps, step), validate);
   validate();
   st["val_accuracy"] = acc;
   st["val_selected_ade_m"] = sel_ade;
