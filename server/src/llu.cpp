@@ -1,18 +1,20 @@
 // The daemon's jobs: llu_update (paper IV-A.2, Eq. 4 on the buffer batch, a quality
 // gate, a new immutable version, D_T rebuilt, hot swap), train (SC-CLIP re-distilled
 // with Eq. 3 on every curated image, minibatched, gated on a held-out tenth of them,
-// then the same version / D_T / swap path) and rebuild_bank.
+// then the same version / D_T / swap path) and rebuild_bank. The Eq. 3 and Eq. 4 steps,
+// the retrieval evaluation and the LLU gate are model/finetune.hpp's, shared with
+// `olivia train` and `olivia eval --table2`. A swap never undoes an activation made while
+// the job ran (commit below).
 #include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <fstream>
 #include <numeric>
+#include <optional>
 #include <random>
 
-#include "olivia/model/losses.hpp"
-#include "olivia/model/ops.hpp"
-#include "olivia/model/optim.hpp"
+#include "olivia/model/finetune.hpp"
 #include "olivia/model/safetensors.hpp"
 #include "olivia/server/app.hpp"
 #include "olivia/server/log.hpp"
@@ -20,15 +22,14 @@
 namespace olivia::server {
 
 namespace fs = std::filesystem;
-using model::Mat;
 
 namespace {
 
+// Image-caption pairs of the store, ready for the encoders, with their image ids.
 struct PairSet {
-  std::vector<float> images;  // (N, 3, R, R)
-  std::vector<std::vector<std::int32_t>> tokens, short_tokens;  // T_l, T_s
-  std::vector<std::int64_t> image_ids;
-  int n = 0;
+  model::CaptionedImages pairs;        // images (N, 3, R, R), T_l, T_s
+  std::vector<std::int64_t> image_ids;  // N
+  int n() const { return pairs.n; }
 };
 
 PairSet load_pairs(const App& app, const ServingModel& m, const std::vector<store::TrainingPair>& pairs) {
@@ -42,60 +43,48 @@ PairSet load_pairs(const App& app, const ServingModel& m, const std::vector<stor
       continue;  // a deleted blob: skip the pair
     }
     auto chw = model::preprocess_image(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size(), m.preprocess);
-    s.images.insert(s.images.end(), chw.begin(), chw.end());
+    s.pairs.images.insert(s.pairs.images.end(), chw.begin(), chw.end());
     texts.push_back(p.long_text);
     shorts.push_back(p.short_text.empty() ? p.long_text : p.short_text);
     s.image_ids.push_back(p.image_id);
-    ++s.n;
+    ++s.pairs.n;
   }
-  s.tokens = m.tokenize(texts);
-  s.short_tokens = m.tokenize(shorts);
+  s.pairs.long_tokens = m.tokenize(texts);
+  s.pairs.short_tokens = m.tokenize(shorts);
   return s;
 }
 
-// Rows `idx` of a pair set (a minibatch).
-PairSet subset(const PairSet& s, const std::vector<int>& idx) {
-  PairSet out;
-  const std::size_t per = s.n ? s.images.size() / static_cast<std::size_t>(s.n) : 0;
-  for (int i : idx) {
-    const auto at = s.images.begin() + static_cast<std::ptrdiff_t>(per * static_cast<std::size_t>(i));
-    out.images.insert(out.images.end(), at, at + static_cast<std::ptrdiff_t>(per));
-    out.tokens.push_back(s.tokens[static_cast<std::size_t>(i)]);
-    out.short_tokens.push_back(s.short_tokens[static_cast<std::size_t>(i)]);
-    out.image_ids.push_back(s.image_ids[static_cast<std::size_t>(i)]);
-    ++out.n;
-  }
-  return out;
+// The fine-tuning settings of a job: the shared defaults (model/finetune.hpp), with the
+// daemon's --llu-lr, --llu-steps and --llu-probe-drop, and a job's own "lr" / "steps".
+model::FineTuneSettings job_settings(const ServerConfig& config, const nlohmann::json& params) {
+  model::FineTuneSettings s;
+  s.lr = static_cast<float>(params.value("lr", config.llu_lr));
+  s.llu_steps = params.value("steps", config.llu_steps);
+  s.max_probe_drop = config.llu_probe_drop;
+  return s;
 }
 
-// AdamW without weight decay: a fine-tuning step must not pull the weights to zero.
-model::AdamW fine_tuner(float lr) {
-  model::AdamWConfig oc;
-  oc.lr = lr;
-  oc.weight_decay = 0.0f;
-  return model::AdamW(oc);
+// The newest audit row at the start of a fine-tuning job. Every activation (an
+// operator's, a rollback, a job's own) writes a "model.activate" row in the transaction
+// that changes the active version, under the swap lock; rows after this one are
+// activations that happened while the job ran.
+std::int64_t last_audit_id(store::Connection& c) {
+  auto st = c.prepare("SELECT COALESCE(MAX(id), 0) FROM audit_log");
+  return st.step() ? st.col_int(0) : 0;
 }
 
-struct Retrieval {
-  double top1 = 0;  // image -> text, among the set's own captions
-  double loss = 0;  // Eq. 4, mean
-};
-
-Retrieval evaluate(const model::ClipModel& clip, const PairSet& s) {
-  Retrieval r;
-  if (s.n == 0) return r;
-  const Mat img = clip.visual.encode(s.images, s.n);
-  const Mat txt = clip.text.encode(s.tokens);
-  r.loss = model::sit_loss(img, txt, clip.logit_scale.value(0, 0), true).loss;
-  const Mat sims = model::l2_normalize_forward(img) * model::l2_normalize_forward(txt).transpose();
-  int hits = 0;
-  for (int i = 0; i < s.n; ++i) {
-    Eigen::Index best;
-    sims.row(i).maxCoeff(&best);
-    hits += best == i;
+// The last model activation logged after audit row `since`, if any.
+std::optional<store::AuditEntry> activation_since(store::Connection& c, std::int64_t since) {
+  std::optional<store::AuditEntry> last;
+  store::Page page;
+  page.cursor = since;
+  for (;;) {
+    const auto rows = store::list_audit(c, page);
+    for (const auto& e : rows)
+      if (e.action == "model.activate") last = e;
+    if (static_cast<int>(rows.size()) < page.limit) return last;
+    page.cursor = rows.back().id;
   }
-  r.top1 = static_cast<double>(hits) / s.n;
-  return r;
 }
 
 void fsync_file(const fs::path& p) {
@@ -176,12 +165,15 @@ void App::register_job_handlers() {
   });
 
   // The end of a fine-tuning job whose gate passed: a new immutable version written
-  // beside the others (temporary directory, fsync, rename), registered, D_T rebuilt with
-  // the new F_T, then the swap; the images trained on are marked trained.
-  auto commit = [this](JobContext& ctx, const std::shared_ptr<const ServingModel>& parent, model::ClipModel& clip_ref,
-                       nlohmann::json& metrics, const std::vector<std::int64_t>& image_ids,
-                       const std::string& kind) -> std::string {
-    auto* clip = &clip_ref;
+  // beside the others (temporary directory, fsync, rename) and registered; then, unless
+  // the active version was changed while the job ran, D_T rebuilt with the new F_T and
+  // the swap, and the images trained on are marked trained. An activation during the
+  // job (an operator's rollback, say) wins: the child is registered, not activated, its
+  // images stay captioned, and the result says why ("activated": false, "reason").
+  // `audit_mark` is last_audit_id() at the job's start.
+  auto commit = [this](JobContext& ctx, const std::shared_ptr<const ServingModel>& parent, model::ClipModel& clip,
+                       nlohmann::json& metrics, const std::vector<std::int64_t>& image_ids, const std::string& kind,
+                       std::int64_t audit_mark) -> std::string {
     const std::string version = db_->read([](store::Connection& c) { return store::next_model_version(c); });
     nlohmann::json card = parent->card.is_object() ? parent->card : nlohmann::json::object();
     card["version"] = version;
@@ -190,7 +182,7 @@ void App::register_job_handlers() {
     card["metrics"] = metrics;
     card["trained_images"] = image_ids;
     card["created_at"] = std::to_string(static_cast<long long>(unix_now()));
-    const fs::path dir = write_version(*this, *parent, *clip, version, card);
+    const fs::path dir = write_version(*this, *parent, clip, version, card);
     db_->write([&](store::Connection& c) {
       store::ModelRecord rec;
       rec.version = version;
@@ -199,12 +191,30 @@ void App::register_job_handlers() {
       rec.card = card;
       store::insert_model(c, rec);
     });
+    metrics["model_version"] = version;
     ctx.check();
 
-    // D_T rebuilt with the new F_T, then the swap; the batch is marked trained.
+    // D_T rebuilt with the new F_T, then the swap; the batch is marked trained. The
+    // check and the swap run under the swap lock, as activate_version does.
     auto next = load_serving_model(dir, version);
     {
       std::lock_guard lock(bank_mu_);
+      const auto current = model_.get();
+      const auto activation = db_->read([&](store::Connection& c) { return activation_since(c, audit_mark); });
+      if (activation || !current || current->version != parent->version) {
+        const std::string now = current ? current->version : std::string("none");
+        const std::string reason =
+            now != parent->version
+                ? "the active version changed from " + parent->version + " to " + now + " while the job ran"
+                : parent->version + " was activated again while the job ran";
+        metrics["activated"] = false;
+        metrics["reason"] = reason + (activation ? " (by " + activation->actor + ")" : std::string()) +
+                            "; " + version + " is registered, not activated";
+        metrics["active_version"] = now;
+        log_warn(kind + " registered a new version without activating it",
+                 {{"version", version}, {"parent", parent->version}, {"active", now}, {"reason", reason}});
+        return version;
+      }
       next = next->with_bank(bank_for(*next, true));
       db_->write([&](store::Connection& c) {
         store::set_active_model(c, version);
@@ -214,14 +224,24 @@ void App::register_job_handlers() {
       });
       publish(next);
     }
-    metrics["model_version"] = version;
+    metrics["activated"] = true;
     metrics["bank_size"] = next->bank->size();
     log_info(kind + " activated a new version", {{"version", version}, {"parent", parent->version}});
     return version;
   };
 
-  jobs_->add_handler("llu_update", [this, commit](JobContext& ctx) {
-    const auto parent = serving();
+  // The version a fine-tuning job starts from and the audit mark commit() compares
+  // with, read together under the swap lock (no activation can fall between them).
+  auto start = [this](std::shared_ptr<const ServingModel>& parent, std::int64_t& audit_mark) {
+    std::lock_guard lock(bank_mu_);
+    parent = serving();
+    audit_mark = db_->read([](store::Connection& c) { return last_audit_id(c); });
+  };
+
+  jobs_->add_handler("llu_update", [this, commit, start](JobContext& ctx) {
+    std::shared_ptr<const ServingModel> parent;
+    std::int64_t audit_mark = 0;
+    start(parent, audit_mark);
     const auto& params = ctx.job().params;
     std::vector<store::TrainingPair> batch_pairs;
     std::vector<store::TrainingPair> probe_pairs;
@@ -249,55 +269,41 @@ void App::register_job_handlers() {
     ctx.step(0.02, 0);
 
     auto clip = model::ClipModel::load(parent->dir);  // a private, trainable copy of F_I and F_T
-    clip->logit_scale.requires_grad = false;           // mu is frozen (Eq. 4)
     const PairSet batch = load_pairs(*this, *parent, batch_pairs);
     const PairSet probe = load_pairs(*this, *parent, probe_pairs);
-    if (batch.n < 2) throw Error(ErrorKind::kConflict, "llu_update: fewer than 2 batch images are readable");
-    const Retrieval before_batch = evaluate(*clip, batch), before_probe = evaluate(*clip, probe);
+    if (batch.n() < 2) throw Error(ErrorKind::kConflict, "llu_update: fewer than 2 batch images are readable");
+    const model::RetrievalScore before_batch = model::evaluate_retrieval(*clip, batch.pairs);
+    const model::RetrievalScore before_probe = model::evaluate_retrieval(*clip, probe.pairs);
     ctx.step(0.05, 0);
 
-    const int steps = params.value("steps", config_.llu_steps);
-    const float lr = static_cast<float>(params.value("lr", config_.llu_lr));
-    model::AdamW opt = fine_tuner(lr);
-    model::ParamList ps = clip->parameters();
-    const float logit_scale = clip->logit_scale.value(0, 0);
+    // Eq. 4, the same update `olivia eval --table2` measures (model/finetune.hpp).
+    const model::FineTuneSettings settings = job_settings(config_, params);
+    const int steps = settings.llu_steps;
     double loss = 0;
-    for (int step = 1; step <= steps; ++step) {
-      model::zero_grads(ps);
-      model::ImageEncoder::Cache ic;
-      model::TextEncoder::Cache tc;
-      const Mat img = clip->visual.forward(batch.images, batch.n, &ic);
-      const Mat txt = clip->text.forward(batch.tokens, &tc);
-      auto r = model::sit_loss(img, txt, logit_scale, true);  // Eq. 4
-      clip->visual.backward(r.d_image, ic);
-      clip->text.backward(r.d_text, tc);
-      model::clip_grad_norm(ps, 1.0);
-      opt.step(ps);
-      loss = r.loss;
+    model::llu_update(*clip, batch.pairs, settings, [&](int step, double step_loss) {
+      loss = step_loss;
       ctx.step(0.05 + 0.75 * step / steps, step, loss);
-    }
-    const Retrieval after_batch = evaluate(*clip, batch), after_probe = evaluate(*clip, probe);
-    const double probe_drop = before_probe.top1 - after_probe.top1;
-    const bool batch_ok = after_batch.loss < before_batch.loss && after_batch.top1 >= before_batch.top1;
-    const bool probe_ok = probe.n == 0 || probe_drop <= config_.llu_probe_drop;
+    });
+    const model::RetrievalScore after_batch = model::evaluate_retrieval(*clip, batch.pairs);
+    const model::RetrievalScore after_probe = model::evaluate_retrieval(*clip, probe.pairs);
+    const model::LluGate gate =
+        model::llu_gate(before_batch, after_batch, before_probe, after_probe, probe.n(), settings);
     nlohmann::json metrics = {
         {"parent", parent->version},
-        {"batch", {{"images", batch.n}, {"top1_before", before_batch.top1}, {"top1_after", after_batch.top1},
+        {"batch", {{"images", batch.n()}, {"top1_before", before_batch.top1}, {"top1_after", after_batch.top1},
                    {"loss_before", before_batch.loss}, {"loss_after", after_batch.loss}}},
-        {"probe", {{"images", probe.n}, {"top1_before", before_probe.top1}, {"top1_after", after_probe.top1},
-                   {"max_drop", config_.llu_probe_drop}}},
+        {"probe", {{"images", probe.n()}, {"top1_before", before_probe.top1}, {"top1_after", after_probe.top1},
+                   {"max_drop", settings.max_probe_drop}}},
         {"steps", steps},
-        {"lr", lr},
-        {"gate_passed", batch_ok && probe_ok}};
-    if (!(batch_ok && probe_ok)) {
-      throw Error(ErrorKind::kConflict, std::string("quality gate rejected the update: ") +
-                                            (batch_ok ? "probe retrieval dropped by " + std::to_string(probe_drop)
-                                                      : "batch retrieval did not improve") +
-                                            "; metrics " + metrics.dump());
+        {"lr", settings.lr},
+        {"gate_passed", gate.passed()}};
+    if (!gate.passed()) {
+      throw Error(ErrorKind::kConflict,
+                  "quality gate rejected the update: " + gate.reason() + "; metrics " + metrics.dump());
     }
     ctx.step(0.82, steps, loss);
 
-    commit(ctx, parent, *clip, metrics, batch.image_ids, "llu_update");
+    commit(ctx, parent, *clip, metrics, batch.image_ids, "llu_update", audit_mark);
     return metrics;
   });
 
@@ -305,8 +311,10 @@ void App::register_job_handlers() {
   // on every image that has an accepted caption, in shuffled minibatches for `epochs`
   // passes. A seeded tenth of the images (at least 2) is held out; the gate wants the
   // held-out Eq. 4 loss lower and its top-1 retrieval not worse than --llu-probe-drop.
-  jobs_->add_handler("train", [this, commit](JobContext& ctx) {
-    const auto parent = serving();
+  jobs_->add_handler("train", [this, commit, start](JobContext& ctx) {
+    std::shared_ptr<const ServingModel> parent;
+    std::int64_t audit_mark = 0;
+    start(parent, audit_mark);
     const auto& params = ctx.job().params;
     std::vector<store::TrainingPair> pairs;
     db_->read([&](store::Connection& c) {
@@ -328,66 +336,44 @@ void App::register_job_handlers() {
     auto clip = model::ClipModel::load(parent->dir);
     const PairSet train = load_pairs(*this, *parent, train_pairs);
     const PairSet probe = load_pairs(*this, *parent, held_pairs);
-    if (train.n < 2 || probe.n < 2) throw Error(ErrorKind::kConflict, "train: too few readable images");
-    const Retrieval before = evaluate(*clip, probe);
+    if (train.n() < 2 || probe.n() < 2) throw Error(ErrorKind::kConflict, "train: too few readable images");
+    const model::RetrievalScore before = model::evaluate_retrieval(*clip, probe.pairs);
     ctx.step(0.05, 0);
 
+    // Eq. 3 in shuffled minibatches, with the daemon's fine-tuning settings (model/finetune.hpp).
     const int epochs = params.value("epochs", 2);
     const int bs = std::max(2, params.value("batch", 32));
-    const float lr = static_cast<float>(params.value("lr", config_.llu_lr));
-    model::AdamW opt = fine_tuner(lr);
-    model::ParamList ps = clip->parameters();
-    model::ScClipLossConfig lc;
-    lc.label_smoothing = 0.1f;
-    lc.pca_components = std::min(lc.pca_components, bs - 1);
-    std::vector<int> order(static_cast<std::size_t>(train.n));
+    const model::FineTuneSettings settings = job_settings(config_, params);
+    model::AdamW opt(settings.adamw());
+    std::vector<int> order(static_cast<std::size_t>(train.n()));
     std::iota(order.begin(), order.end(), 0);
-    const int per_epoch = (train.n + bs - 1) / bs;
+    const int per_epoch = (train.n() + bs - 1) / bs;
     const std::int64_t total = static_cast<std::int64_t>(per_epoch) * epochs;
     std::int64_t step = 0;
     double loss = 0;
     for (int e = 0; e < epochs; ++e) {
       std::shuffle(order.begin(), order.end(), rng);
-      for (int b = 0; b < per_epoch; ++b) {
-        const auto lo = static_cast<std::size_t>(b) * static_cast<std::size_t>(bs);
-        std::vector<int> idx(order.begin() + static_cast<std::ptrdiff_t>(lo),
-                             order.begin() + static_cast<std::ptrdiff_t>(std::min(order.size(), lo + bs)));
-        if (idx.size() < 2) continue;
-        const PairSet mb = subset(train, idx);
-        model::zero_grads(ps);
-        model::ImageEncoder::Cache ic;
-        model::TextEncoder::Cache tl, ts;
-        const Mat img = clip->visual.forward(mb.images, mb.n, &ic);
-        const Mat el = clip->text.forward(mb.tokens, &tl);
-        const Mat es = clip->text.forward(mb.short_tokens, &ts);
-        const auto r = model::sc_clip_loss(img, el, es, clip->logit_scale.value(0, 0), lc);  // Eq. 3
-        clip->visual.backward(r.d_image, ic);
-        clip->text.backward(r.d_text_long, tl);
-        clip->text.backward(r.d_text_short, ts);
-        clip->logit_scale.grad(0, 0) += static_cast<float>(r.d_logit_scale);
-        model::clip_grad_norm(ps, 1.0);
-        opt.step(ps);
-        clip->logit_scale.value(0, 0) = std::min(clip->logit_scale.value(0, 0), std::log(100.0f));
-        loss = r.loss;
+      model::sc_clip_epoch(*clip, opt, train.pairs, order, bs, settings, [&](double step_loss) {
+        loss = step_loss;
         ++step;
         ctx.step(0.05 + 0.75 * static_cast<double>(step) / static_cast<double>(total), step, loss);
-      }
+      });
     }
-    const Retrieval after = evaluate(*clip, probe);
-    const bool ok = after.loss < before.loss && before.top1 - after.top1 <= config_.llu_probe_drop;
+    const model::RetrievalScore after = model::evaluate_retrieval(*clip, probe.pairs);
+    const bool ok = after.loss < before.loss && before.top1 - after.top1 <= settings.max_probe_drop;
     nlohmann::json metrics = {
         {"parent", parent->version},
-        {"train", {{"images", train.n}, {"epochs", epochs}, {"batch", bs}, {"steps", step}, {"loss_last", loss}}},
-        {"held_out", {{"images", probe.n}, {"top1_before", before.top1}, {"top1_after", after.top1},
-                      {"loss_before", before.loss}, {"loss_after", after.loss}, {"max_drop", config_.llu_probe_drop}}},
-        {"lr", lr},
+        {"train", {{"images", train.n()}, {"epochs", epochs}, {"batch", bs}, {"steps", step}, {"loss_last", loss}}},
+        {"held_out", {{"images", probe.n()}, {"top1_before", before.top1}, {"top1_after", after.top1},
+                      {"loss_before", before.loss}, {"loss_after", after.loss}, {"max_drop", settings.max_probe_drop}}},
+        {"lr", settings.lr},
         {"gate_passed", ok}};
     if (!ok) {
       throw Error(ErrorKind::kConflict, "quality gate rejected the training: held-out retrieval did not improve; "
                                         "metrics " + metrics.dump());
     }
     ctx.step(0.82, step, loss);
-    commit(ctx, parent, *clip, metrics, train.image_ids, "train");
+    commit(ctx, parent, *clip, metrics, train.image_ids, "train", audit_mark);
     return metrics;
   });
 }
