@@ -32,6 +32,10 @@ struct EvalArgs {
   unsigned long long seed_first = 0, seed_last = 9;
   std::string json_path;  // "-" for stdout
   std::string model_dir;
+  std::string server;      // --server URL: the "server" planner drives the robot through it
+  std::string controller;  // follower | nc (model and server planners)
+  bool shield = false;     // the safety shield (model and server planners)
+  bool planners_given = false;
   int jobs = 2;
   bool compare = true;
 };
@@ -64,7 +68,10 @@ EvalArgs parse(const std::vector<std::string>& args) {
       if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
       return args[++i];
     };
-    if (k == "--planner") a.planners = split_commas(value());
+    if (k == "--planner") {
+      a.planners = split_commas(value());
+      a.planners_given = true;
+    }
     else if (k == "--scenario") a.scenario = value();
     else if (k == "--seeds") {
       const std::string v = value();
@@ -83,11 +90,18 @@ EvalArgs parse(const std::vector<std::string>& args) {
     } else if (k == "--json") {
       a.json_path = (i + 1 < args.size() && args[i + 1].rfind("--", 0) != 0) ? args[++i] : "-";
     } else if (k == "--model") a.model_dir = value();
+    else if (k == "--server") a.server = value();
+    else if (k == "--controller") {
+      a.controller = value();
+      if (a.controller != "follower" && a.controller != "nc")
+        throw Error(ErrorKind::kInvalidArgument, "--controller: follower or nc");
+    } else if (k == "--shield") a.shield = true;
     else if (k == "--jobs") a.jobs = static_cast<int>(parse_u64(value(), k));
     else if (k == "--no-compare") a.compare = false;
     else throw Error(ErrorKind::kInvalidArgument, "unknown option '" + k + "' (see olivia eval --help)");
   }
   if (a.jobs < 1) a.jobs = 1;
+  if (!a.server.empty() && !a.planners_given) a.planners = {"server"};
   return a;
 }
 
@@ -114,6 +128,9 @@ int run_eval(const std::vector<std::string>& argv) {
   const auto families = sim::expand_families(a.scenario);
   sim::PlannerOptions opts;
   if (!a.model_dir.empty()) opts["model"] = a.model_dir;
+  if (!a.server.empty()) opts["server"] = a.server;
+  if (!a.controller.empty()) opts["controller"] = a.controller;
+  if (a.shield) opts["shield"] = "on";
   const auto known = sim::planner_names();
   for (const auto& p : a.planners) {
     if (std::find(known.begin(), known.end(), p) == known.end()) {
@@ -219,7 +236,8 @@ int run_eval(const std::vector<std::string>& argv) {
 OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic world",
                    "usage: olivia eval [--planner P[,P...]] [--scenario F|paper4|all|train|held_out]\n"
                    "                   [--seeds A..B | --trials N] [--json [FILE]] [--jobs N]\n"
-                   "                   [--model DIR] [--no-compare]\n"
+                   "                   [--model DIR] [--server URL] [--controller follower|nc] [--shield]\n"
+                   "                   [--no-compare]\n"
                    "       olivia eval --table1|--table2 [flags of `olivia tables`]: the paper's tables\n\n"
                    "Runs each planner on each scenario family and seed in the closed-loop harness:\n"
                    "the planner re-plans at its own rate, a unicycle follower tracks its plan within\n"
@@ -229,7 +247,11 @@ OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic 
                    "and 0.5 m, time, path-length ratio and jerk (m/s^3).\n\n"
                    "planners: expert, expert_blind (the expert without camera-only cues), straight,\n"
                    "          dwa_social, cv_dwa, social_force; model (with --model DIR) when a model\n"
-                   "          adapter has registered itself.\n"
+                   "          adapter has registered itself; server (with --server URL, the default\n"
+                   "          planner then): the robot driven through a running oliviad at 5 Hz\n"
+                   "          (camera PNG, LiDAR, goal and odometry in; the plan back; token from\n"
+                   "          $OLIVIA_TOKEN). --controller nc applies the planner's own command instead\n"
+                   "          of tracking its trajectory; --shield turns the safety shield on.\n"
                    "defaults: --planner expert --scenario paper4 --seeds 0..9 --jobs 2",
                    run_eval);
 

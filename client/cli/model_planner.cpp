@@ -5,6 +5,8 @@
 //   controller=follower  (default) return tau* and let the harness follower track it,
 //                        exactly as for the baselines; controller=nc uses the model's
 //                        own PID (v, omega) instead.
+//   shield=on            the safety shield (model/safety.hpp; off by default: the
+//                        paper's rows are reported without it).
 // Registered at start-up, so `olivia eval --planner model --model DIR` finds it.
 #include <cmath>
 #include <memory>
@@ -20,8 +22,8 @@ namespace {
 
 class ModelPlanner : public sim::Planner {
  public:
-  ModelPlanner(std::shared_ptr<const model::Pipeline> p, bool use_nc, std::string name)
-      : p_(std::move(p)), nc_(use_nc), name_(std::move(name)) {}
+  ModelPlanner(std::shared_ptr<const model::Pipeline> p, bool use_nc, std::string name, bool shield)
+      : p_(std::move(p)), nc_(use_nc), shield_(shield), name_(std::move(name)) {}
   std::string name() const override { return name_; }
   double rate_hz() const override { return 5.0; }
   sim::PlannerOutput plan(const sim::World& world) override {
@@ -37,6 +39,7 @@ class ModelPlanner : public sim::Planner {
                 static_cast<float>(std::atan2(g.y(), g.x()))};
     req.v_now = sc.robot.v;
     req.omega_now = sc.robot.omega;
+    req.shield = shield_;
     const model::PlanResult r = p_->plan(req);
     sim::PlannerOutput out;
     out.dt = p_->config().tpn.dt;
@@ -53,14 +56,15 @@ class ModelPlanner : public sim::Planner {
  private:
   std::shared_ptr<const model::Pipeline> p_;
   bool nc_;
+  bool shield_;
   std::string name_;
 };
 
 }  // namespace
 
 std::unique_ptr<sim::Planner> make_model_planner(std::shared_ptr<const model::Pipeline> p, bool use_nc,
-                                                 const std::string& name) {
-  return std::make_unique<ModelPlanner>(std::move(p), use_nc, name);
+                                                 const std::string& name, bool shield) {
+  return std::make_unique<ModelPlanner>(std::move(p), use_nc, name, shield);
 }
 
 void register_model_planner() {
@@ -69,7 +73,9 @@ void register_model_planner() {
     if (it == o.end() || it->second.empty())
       throw sim::SimError(ErrorKind::kInvalidArgument, "planner 'model' needs --model DIR");
     const auto c = o.find("controller");
-    return make_model_planner(model::Pipeline::load(it->second), c != o.end() && c->second == "nc", "model");
+    const auto sh = o.find("shield");
+    return make_model_planner(model::Pipeline::load(it->second), c != o.end() && c->second == "nc", "model",
+                              sh != o.end() && sh->second == "on");
   });
 }
 

@@ -10,8 +10,8 @@
 namespace olivia::cli {
 
 std::unique_ptr<sim::Planner> make_model_planner(std::shared_ptr<const model::Pipeline> p, bool use_nc,
-                                                 const std::string& name);
-// Registers "model" (options: model=DIR, controller=follower|nc). Idempotent.
+                                                 const std::string& name, bool shield = false);
+// Registers "model" (options: model=DIR, controller=follower|nc, shield=on|off). Idempotent.
 void register_model_planner();
 
 }  // namespace olivia::cli

@@ -69,6 +69,8 @@ GoalIn goal_from_json(const nlohmann::json& g) {
       out.pose[i] = static_cast<float>(d);
     }
     out.has_phi = g.size() == 3;
+    // No heading asked for: the TPN sees the bearing, as in training (the expert's goals).
+    if (!out.has_phi) out.pose[2] = std::atan2(out.pose[1], out.pose[0]);
     return out;
   }
   if (!g.is_object()) bad_request("goal: expected an object {x, y, phi}");
@@ -79,6 +81,7 @@ GoalIn goal_from_json(const nlohmann::json& g) {
     out.pose[static_cast<std::size_t>(i)] = static_cast<float>(d);
   }
   out.has_phi = field(g, "phi") != nullptr;
+  if (!out.has_phi) out.pose[2] = std::atan2(out.pose[1], out.pose[0]);  // no heading asked: face the goal
   return out;
 }
 
