@@ -1,6 +1,6 @@
 // The project's one error base. Every library throws a subclass of olivia::Error
 // carrying an ErrorKind; the HTTP layer maps kinds to status codes in one table
-// (server/src/http_errors.cpp). Nothing below main() calls exit().
+// (http_error_info, server/src/http_types.cpp). Nothing below main() calls exit().
 #pragma once
 
 #include <stdexcept>

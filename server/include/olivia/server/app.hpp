@@ -177,7 +177,7 @@ class App {
   std::thread loader_;
 };
 
-// The OpenAPI 3 document served at /v1/openapi.json (server/openapi.json).
+// The OpenAPI 3 document served at /v1/openapi.json (server/api/openapi.json).
 const std::string& openapi_spec();
 
 }  // namespace olivia::server
