@@ -84,7 +84,17 @@ const std::vector<Option>& options() {
     t.push_back({{"--web-dir", "OLIVIA_WEB_DIR", "DIR", "", "the operator console's files, served at / and /web/"},
                  [](ServerConfig& c, const std::string& v) { c.web_dir = v; return std::string(); },
                  [](const ServerConfig& c) { return c.web_dir.empty() ? std::string(OLIVIA_WEB_DIR) : c.web_dir; }});
-    t.push_back(number("--threads", "OLIVIA_THREADS", "HTTP worker threads", &ServerConfig::threads, 1, 256));
+    t.push_back(number("--threads", "OLIVIA_THREADS",
+                       "HTTP worker threads: requests being read, computed or answered at once (an idle "
+                       "keep-alive connection holds none); keep it above --plan-queue plus the plan workers",
+                       &ServerConfig::threads, 1, 1024));
+    t.push_back(number("--max-connections", "OLIVIA_MAX_CONNECTIONS",
+                       "open connections in total; past it a new connection is answered 503 with Retry-After",
+                       &ServerConfig::max_connections, 1, 1'000'000));
+    t.push_back(number("--max-connections-per-client", "OLIVIA_MAX_CONNECTIONS_PER_CLIENT",
+                       "open connections from one client address (a proxy in front counts as one client); "
+                       "past it 503 with Retry-After",
+                       &ServerConfig::max_connections_per_client, 1, 1'000'000));
     t.push_back({{"--log-level", "OLIVIA_LOG_LEVEL", "LEVEL", "", "debug, info, warn or error"},
                  [](ServerConfig& c, const std::string& v) -> std::string {
                    if (v == "debug") c.log_level = LogLevel::kDebug;
@@ -126,10 +136,23 @@ const std::vector<Option>& options() {
                    return "";
                  },
                  [](const ServerConfig& c) { return std::string(c.plan_pin ? "on" : "off"); }});
+    t.push_back({{"--shield", "OLIVIA_SHIELD", "on|off", "",
+                  "the safety shield: a selected trajectory that passes within the robot's radius of a LiDAR "
+                  "point is replaced by the best-scored safe one, or the command is a stop (a request's "
+                  "\"shield\": false turns it off for that plan)"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   if (v == "on" || v == "1" || v == "true") c.shield = true;
+                   else if (v == "off" || v == "0" || v == "false") c.shield = false;
+                   else return "'" + v + "' is not on or off";
+                   return "";
+                 },
+                 [](const ServerConfig& c) { return std::string(c.shield ? "on" : "off"); }});
     t.push_back(number("--keep-alive", "OLIVIA_KEEP_ALIVE",
-                       "seconds an idle keep-alive connection may hold a worker",
+                       "seconds an idle keep-alive connection stays open (it holds no worker)",
                        &ServerConfig::keep_alive_seconds, 0, 3600));
-    t.push_back(number("--read-timeout", "OLIVIA_READ_TIMEOUT", "seconds to read one request",
+    t.push_back(number("--read-timeout", "OLIVIA_READ_TIMEOUT",
+                       "seconds to read one request, headers and body together, from its first byte (408 "
+                       "past it); also the longest one write of an answer may stall",
                        &ServerConfig::read_timeout_seconds, 1, 3600));
     t.push_back(number("--drain", "OLIVIA_DRAIN",
                        "seconds to answer /readyz 503 after SIGTERM before stopping",

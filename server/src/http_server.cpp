@@ -1,7 +1,7 @@
 #include "olivia/server/http_server.hpp"
 
-#include <httplib.h>
 #include <signal.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <cctype>
@@ -9,15 +9,29 @@
 #include <thread>
 
 #include "olivia/server/log.hpp"
+#include "olivia/server/multipart.hpp"
 #include "olivia/server/teacher.hpp"
+// Last: it includes httplib.h, whose <resolv.h> defines `_res`, which breaks Eigen.
+#include "http_connections.hpp"
 
 namespace olivia::server {
 
 struct HttpServer::Impl {
   App& app;
   const ServerConfig& config;
-  httplib::Server svr;
-  Impl(App& a, const ServerConfig& c) : app(a), config(c) {}
+  ConnectionServer svr;
+  Impl(App& a, const ServerConfig& c) : app(a), config(c), svr(limits_of(c)) {}
+
+  static ConnectionLimits limits_of(const ServerConfig& c) {
+    ConnectionLimits l;
+    l.workers = c.threads;
+    l.max_connections = c.max_connections;
+    l.max_per_client = c.max_connections_per_client;
+    l.keep_alive = std::chrono::seconds(c.keep_alive_seconds);
+    l.request_read = std::chrono::seconds(c.read_timeout_seconds);
+    l.write_stall = std::chrono::seconds(c.read_timeout_seconds);
+    return l;
+  }
 
   static void to_httplib(const Response& r, httplib::Response& out) {
     out.status = r.status;
@@ -36,6 +50,22 @@ struct HttpServer::Impl {
     }
   }
 
+  // multipart/form-data bodies are read raw and split by the daemon (multipart.hpp):
+  // httplib 0.11's reader refuses a body without a CRLF after the close delimiter, which
+  // RFC 2046 allows and Node 18's fetch sends. Before routing, the request's
+  // Content-Type moves to kRawMultipart (a client's own header of that name is dropped)
+  // so that httplib hands over the bytes as they came.
+  static constexpr const char* kRawMultipart = "X-Olivia-Multipart-Content-Type";
+  static void absorb_multipart(httplib::Request& req) {
+    req.headers.erase(kRawMultipart);
+    const auto it = req.headers.find("Content-Type");  // httplib's header names are case-insensitive
+    if (it == req.headers.end() || it->second.rfind("multipart/form-data", 0) != 0) return;
+    std::string ct = it->second;
+    req.headers.erase(it);
+    req.headers.emplace(kRawMultipart, std::move(ct));
+    req.headers.emplace("Content-Type", "application/octet-stream");
+  }
+
   Request from_httplib(const httplib::Request& in) {
     Request r;
     r.method = in.method;
@@ -46,6 +76,8 @@ struct HttpServer::Impl {
       std::string lower = k;
       std::transform(lower.begin(), lower.end(), lower.begin(),
                      [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+      if (lower == "content-type" && in.has_header(kRawMultipart)) continue;
+      if (lower == "x-olivia-multipart-content-type") lower = "content-type";  // the original, moved aside
       r.headers.emplace(lower, v);
     }
     return r;
@@ -63,33 +95,41 @@ struct HttpServer::Impl {
       if (total > limit) too_large = true;
       return !too_large;
     };
-    bool ok;
-    if (in.is_multipart_form_data()) {
-      ok = reader(
-          [&](const httplib::MultipartFormData& f) {
-            r.parts.push_back({f.name, f.filename, f.content_type, ""});
-            return true;
-          },
-          [&](const char* data, size_t n) {
-            if (!count(n)) return false;
-            r.parts.back().content.append(data, n);
-            return true;
-          });
-    } else {
-      ok = reader([&](const char* data, size_t n) {
-        if (!count(n)) return false;
-        r.body.append(data, n);
-        return true;
-      });
-    }
+    const bool multipart = in.has_header(kRawMultipart);
+    const bool ok = reader([&](const char* data, size_t n) {
+      if (!count(n)) return false;
+      r.body.append(data, n);
+      return true;
+    });
     if (too_large) {
       res = error_response(413, "payload_too_large",
                            "request body exceeds " + std::to_string(limit) + " bytes (--max-body-bytes)");
       return false;
     }
+    if (!ok && request_read_timed_out()) {
+      res = error_response(408, "invalid_request",
+                           "the request body was not received within " + std::to_string(config.read_timeout_seconds) +
+                               " s (--read-timeout)");
+      return false;
+    }
     if (!ok) {
       res = error_response(400, "invalid_request", "could not read the request body");
       return false;
+    }
+    if (multipart) {
+      const auto boundary = multipart_boundary(in.get_header_value(kRawMultipart));
+      if (!boundary) {
+        res = error_response(400, "invalid_request", "body: multipart/form-data without a valid boundary parameter");
+        return false;
+      }
+      try {
+        r.parts = parse_multipart(r.body, *boundary);
+      } catch (const Error& e) {
+        res = error_response(e.kind(), e.what());
+        return false;
+      }
+      r.body.clear();
+      r.body.shrink_to_fit();
     }
     return true;
   }
@@ -177,14 +217,13 @@ struct HttpServer::Impl {
       out.headers.clear();
       to_httplib(r, out);
     });
+    svr.request_setup = absorb_multipart;
     svr.set_payload_max_length(static_cast<std::size_t>(config.max_body_bytes));
+    // The Keep-Alive header's numbers; ConnectionServer enforces them (and the read
+    // and write timeouts: limits_of).
     svr.set_keep_alive_timeout(config.keep_alive_seconds);
     svr.set_keep_alive_max_count(1000);
-    svr.set_read_timeout(config.read_timeout_seconds, 0);
-    svr.set_write_timeout(config.read_timeout_seconds, 0);
     svr.set_tcp_nodelay(true);
-    const int threads = config.threads;
-    svr.new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<size_t>(threads)); };
   }
 };
 
@@ -199,11 +238,13 @@ int HttpServer::bind() {
   if (c.port == 0) {
     int port = impl_->svr.bind_to_any_port(c.host);
     if (port <= 0) throw Error(ErrorKind::kIo, "cannot bind " + c.host + " on any port");
+    impl_->svr.raise_backlog();
     return port;
   }
   if (!impl_->svr.bind_to_port(c.host, c.port)) {
     throw Error(ErrorKind::kIo, "cannot bind " + c.listen() + " (in use, or not an address of this host)");
   }
+  impl_->svr.raise_backlog();
   return c.port;
 }
 
@@ -255,6 +296,25 @@ int run_daemon(const ServerConfig& config) {
   sigaddset(&set, SIGINT);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
   ::signal(SIGPIPE, SIG_IGN);
+
+  // Every open connection is a descriptor: raise the soft limit towards the hard one so
+  // that --max-connections, not EMFILE, is what refuses a connection.
+  if (rlimit rl{}; ::getrlimit(RLIMIT_NOFILE, &rl) == 0) {
+    const rlim_t want = static_cast<rlim_t>(config.max_connections) + 512;
+    if (rl.rlim_cur != RLIM_INFINITY && rl.rlim_cur < want) {
+      rl.rlim_cur = rl.rlim_max == RLIM_INFINITY ? want : std::min(want, rl.rlim_max);
+      ::setrlimit(RLIMIT_NOFILE, &rl);
+    }
+    if (::getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+        rl.rlim_cur < static_cast<rlim_t>(config.max_connections) + 64) {
+      log_warn("descriptor limit below --max-connections",
+               {{"nofile", static_cast<long long>(rl.rlim_cur)}, {"max_connections", config.max_connections}});
+    }
+  }
+  if (config.threads < config.plan_queue_depth + 2) {
+    log_warn("--threads is at most --plan-queue: waiting plans wait for a worker, not in the plan queue",
+             {{"threads", config.threads}, {"plan_queue", config.plan_queue_depth}});
+  }
 
   App app(config);
   HttpServer http(app, config);

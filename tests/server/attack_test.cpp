@@ -9,6 +9,8 @@
 #include <thread>
 
 #include "daemon_helpers.hpp"
+#include "raw_socket.hpp"
+#include "server_fixture.hpp"
 #include "olivia/server/auth.hpp"
 #include "olivia/store/records.hpp"
 
@@ -221,12 +223,23 @@ TEST(Attack, PlanOutputsWithNonFiniteNumbersAreDetected) {
 // Step 8, each of the smaller findings.
 TEST(Attack, BankRebuildsDoNotQueueWithoutLimit) {
   Daemon d;
+  auto pending = [&] {
+    return d.app->db().read([](store::Connection& c) {
+      auto st = c.prepare("SELECT COUNT(*) FROM jobs WHERE kind = 'rebuild_bank' AND state IN ('queued', 'running')");
+      st.step();
+      return st.col_int(0);
+    });
+  };
   const auto first = call(*d.app, "POST", "/v1/bank:rebuild");
   ASSERT_EQ(first.status, 202) << first.body;
   int refused = 0;
-  for (int i = 0; i < 20; ++i) refused += call(*d.app, "POST", "/v1/bank:rebuild").status == 409;
-  // The first may have finished meanwhile (then one more is queued); never 20 more.
-  EXPECT_GE(refused, 18);
+  for (int i = 0; i < 20; ++i) {
+    const int status = call(*d.app, "POST", "/v1/bank:rebuild").status;
+    EXPECT_TRUE(status == 202 || status == 409) << status;
+    refused += status == 409;
+    EXPECT_LE(pending(), 1);  // never more than one queued or running, however fast they finish
+  }
+  EXPECT_GT(refused, 0);
 }
 
 TEST(Attack, AnImportPastTheLineCapStoresNothing) {
@@ -315,6 +328,38 @@ TEST(Attack, ACorruptActiveVersionAtStartUpFallsBackToItsParent) {
   EXPECT_EQ(active->version, "v0001");
   const auto audit = body_json(call(app, "GET", "/v1/audit"));
   EXPECT_NE(audit.dump().find("fallback_from"), std::string::npos);
+}
+
+// Step 1: Node 18's fetch ends a multipart body with the close delimiter and no CRLF
+// (RFC 2046 allows it); cpp-httplib's own reader answered 400. Exactly those bytes, over
+// a real socket, to the real HTTP layer.
+TEST(Attack, AMultipartBodyWithoutTheFinalCrlfIsAccepted) {
+  olivia::test::TempDir models("olivia-attack-mp");
+  ServerConfig cfg;
+  cfg.model_dir = olivia::test::write_lite_model(models / "v0001").string();
+  olivia::test::ServerFixture f(cfg);
+  const std::string boundary = "----formdata-undici-086849133964";
+  const std::string png = olivia::test::synthetic_frame(11);
+  for (const std::string tail : {"", "\r\n"}) {
+    const std::string body = "--" + boundary + "\r\n" +
+                             "Content-Disposition: form-data; name=\"image\"; filename=\"frame.png\"\r\n"
+                             "Content-Type: image/png\r\n\r\n" +
+                             png + "\r\n--" + boundary + "--" + tail;
+    const std::string req = "POST /v1/images HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n"
+                            "Content-Type: multipart/form-data; boundary=" + boundary + "\r\n" +
+                            "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
+    const std::string answer = olivia::test::raw_request(f.port(), req);
+    EXPECT_TRUE(answer.rfind("HTTP/1.1 201", 0) == 0 || answer.rfind("HTTP/1.1 200", 0) == 0)
+        << (tail.empty() ? "without" : "with") << " the final CRLF: " << answer.substr(0, 300);
+  }
+  // A body cut before its close delimiter is still refused, with the reason.
+  const std::string cut = "--" + boundary + "\r\nContent-Disposition: form-data; name=\"image\"\r\n\r\n" + png;
+  const std::string req = "POST /v1/images HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n"
+                          "Content-Type: multipart/form-data; boundary=" + boundary + "\r\n" +
+                          "Content-Length: " + std::to_string(cut.size()) + "\r\n\r\n" + cut;
+  const std::string answer = olivia::test::raw_request(f.port(), req);
+  EXPECT_EQ(answer.rfind("HTTP/1.1 400", 0), 0u) << answer.substr(0, 300);
+  EXPECT_NE(answer.find("closing boundary"), std::string::npos) << answer.substr(0, 400);
 }
 
 }  // namespace

@@ -47,7 +47,7 @@ TEST(Auth, EveryTokenIsFoundWhereverItSitsAndNearMissesAreNot) {
       f << (i % 3 == 0 ? "robot" : i % 3 == 1 ? "operator" : "admin") << " t" << i << " " << tokens.back() << "\n";
     }
   }
-  const TokenAuth auth(nullptr, (dir / "tokens").string());
+  TokenAuth auth(nullptr, (dir / "tokens").string());
   ASSERT_TRUE(auth.enabled());
   for (int i = 0; i < 64; ++i) {
     const auto who = auth.authenticate("Bearer " + tokens[static_cast<std::size_t>(i)]);

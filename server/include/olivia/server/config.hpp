@@ -15,7 +15,11 @@ struct ServerConfig {
   // Where and how to listen.
   std::string host = "127.0.0.1";
   int port = 8080;               // 0 = pick a free port (tests)
-  int threads = 8;               // HTTP worker threads
+  int threads = 80;              // HTTP workers: requests being read, computed or answered at once
+                                 // (idle keep-alive connections hold none); above plan_queue_depth
+                                 // + plan workers, so that waiting plans wait in the plan queue
+  int max_connections = 1000;    // open connections in total; past it 503 with Retry-After
+  int max_connections_per_client = 256;  // open connections from one client address; past it 503
   // Data and model.
   std::string data_dir = "./var";    // SQLite store, blobs and model versions
   std::string model_dir;             // empty = the active version in the store, else the default
@@ -32,8 +36,10 @@ struct ServerConfig {
   int plan_queue_depth = 64;     // plans admitted at once; past it 429 with Retry-After
   int plan_workers = 0;          // plans computing at once; 0: one per core
   bool plan_pin = true;          // each computing plan on a CPU of its own (its gate slot's)
+  bool shield = true;            // the safety shield on plans (a request may turn it off)
   int keep_alive_seconds = 5;    // idle keep-alive connections are closed after this
-  int read_timeout_seconds = 10;
+  int read_timeout_seconds = 10; // one request, headers and body, from its first byte (408 past
+                                 // it); also the longest one write of an answer may stall
   int drain_seconds = 0;         // after SIGTERM: answer /readyz 503 this long before stopping
   // Lifelong learning.
   int llu_batch = 50;            // |B|: accepted captions that trigger an llu_update job

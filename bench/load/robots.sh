@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Many robots on keep-alive connections at 5 Hz against the real daemon, with and
+# without slow clients open (BENCHMARKS.md, "Many robots on keep-alive connections").
+#
+#   bench/load/robots.sh [BUILD_DIR]          (default build/release: needs oliviad and olivia)
+#
+# Generates sim frames and plan bodies as run.sh does, starts oliviad (default flags
+# plus DAEMON_ARGS), then for each N of ROBOTS runs bench/load/robots.py for DURATION seconds,
+# and again with SLOW slow clients open for each N of SLOW_ROBOTS. Prints one JSON line
+# per run and a markdown table (daemon_cpus: the share of the cores the daemon used).
+# Environment: MODEL, ROBOTS ("10 40 80"), SLOW_ROBOTS ("80"), SLOW (100), DURATION (20 s per run),
+# HZ (5), KIND (json), PORT (18481), DAEMON_ARGS, BODIES (a directory of body-*.json to
+# use instead of generated sim frames, e.g. real-size camera frames).
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
+BUILD="${1:-$ROOT/build/release}"
+MODEL="${MODEL:-$ROOT/model/default}"
+ROBOTS="${ROBOTS:-10 40 80}"
+SLOW_ROBOTS="${SLOW_ROBOTS:-80}"
+SLOW="${SLOW:-100}"
+SECONDS_PER_RUN="${DURATION:-20}"
+HZ="${HZ:-5}"
+KIND="${KIND:-json}"
+PORT="${PORT:-18481}"
+URL="http://127.0.0.1:$PORT"
+W="$(mktemp -d /tmp/olivia-robots.XXXXXX)"
+cleanup() { [ -n "${DAEMON:-}" ] && kill "$DAEMON" 2>/dev/null; wait 2>/dev/null; rm -rf "$W"; }
+trap cleanup EXIT
+
+if [ -z "${BODIES:-}" ]; then
+  "$BUILD/client/olivia" sim generate --out "$W/frames" --split test --episodes 8 --frames-per-episode 8 \
+    --seed 11 --threads 2 >/dev/null 2>&1
+  python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
+  BODIES="$W/bodies"
+fi
+# Several slow clients and 80 robots come from one address.
+"$BUILD/server/oliviad" --listen "127.0.0.1:$PORT" --data "$W/data" --model "$MODEL" --log-level warn \
+  ${DAEMON_ARGS:-} > "$W/daemon.log" 2>&1 &
+DAEMON=$!
+for _ in $(seq 1 600); do
+  curl -fs "$URL/readyz" >/dev/null 2>&1 && break
+  sleep 0.1
+done
+curl -fs "$URL/readyz" >/dev/null || { echo "oliviad did not become ready" >&2; cat "$W/daemon.log" >&2; exit 1; }
+python3 "$ROOT/bench/load/robots.py" "$URL" "$BODIES" --robots 4 --seconds 3 --kind "$KIND" >/dev/null  # warm-up
+
+cpu_ticks() { awk '{print $14 + $15}' "/proc/$DAEMON/stat"; }
+HZ_TICKS=$(getconf CLK_TCK)
+rows=()
+run() {  # robots slow
+  local t0 t1 line cpus
+  t0=$(cpu_ticks)
+  line=$(python3 "$ROOT/bench/load/robots.py" "$URL" "$BODIES" --robots "$1" --hz "$HZ" --seconds "$SECONDS_PER_RUN" \
+    --slow "$2" --kind "$KIND")
+  t1=$(cpu_ticks)
+  cpus=$(awk -v a="$t0" -v b="$t1" -v hz="$HZ_TICKS" -v d="$SECONDS_PER_RUN" -v s="$2" \
+    'BEGIN {printf "%.2f", (b - a) / hz / (d + (s > 0 ? 1 : 0))}')
+  line="{\"daemon_cpus\": $cpus, ${line#\{}"
+  echo "$line"
+  rows+=("$line")
+}
+for n in $ROBOTS; do run "$n" 0; done
+if [ "$SLOW" -gt 0 ]; then
+  for n in $SLOW_ROBOTS; do run "$n" "$SLOW"; done
+fi
+echo
+echo "| robots | slow clients | plans/s offered | min share | robots < 99% | p50 ms | p99 ms | max ms | 429/503 | errors | slow cut | daemon CPUs |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
+for r in "${rows[@]}"; do
+  python3 -c "import json,sys; d=json.loads(sys.argv[1]); print('| %d | %d | %.0f | %.2f%% | %d | %s | %s | %s | %d | %d | %d | %s |' % (d['robots'], d['slow_clients'], d['robots'] * d['hz'], 100 * d['min_share'], d['robots_below_99'], d['p50_ms'], d['p99_ms'], d['max_ms'], d['refused'], d['other'], d['slow_cut'], d['daemon_cpus']))" "$r"
+done
