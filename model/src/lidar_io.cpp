@@ -2,8 +2,9 @@
 //
 // PCD decoding is done in memory with PCL's PCDReader: readHeader() on a stream of
 // the header alone (up to the end of the first DATA line), then readBodyASCII() on a
-// stream of the body or readBodyBinary() on the byte buffer (binary and
-// binary_compressed). PCL trusts the header, so before PCL
+// stream of the body or readBodyBinary() on the byte buffer (binary_compressed); an
+// uncompressed binary body is read in place, without PCL's copy of it (issue 15: up to
+// ~260k points a scan). PCL trusts the header, so before PCL
 // sees the bytes a small pre-scan here checks the point count against the limit
 // (readHeader() allocates WIDTH x HEIGHT x point_step bytes) and that the binary
 // body is really as long as the header says (readBodyBinary() gets no length).
@@ -215,8 +216,10 @@ bool pcd_consistent(const PcdPrescan& pre, const pcl::PCLPointCloud2& cloud, uns
   return cloud.point_step == step && cloud.data.size() == step * pre.width * pre.height;
 }
 
-// Copies x, y, z out of a decoded PCLPointCloud2.
-PointCloud extract_xyz(const pcl::PCLPointCloud2& cloud, const std::string& field) {
+// Copies x, y, z out of `data` (size bytes), laid out as `cloud`'s header says: the
+// decoded PCLPointCloud2's own buffer, or a binary PCD's body in place.
+PointCloud extract_xyz(const pcl::PCLPointCloud2& cloud, const std::uint8_t* data, std::size_t size,
+                       const std::string& field) {
   int offset[3] = {-1, -1, -1};
   std::uint8_t type[3] = {0, 0, 0};
   const char* names[3] = {"x", "y", "z"};
@@ -233,16 +236,16 @@ PointCloud extract_xyz(const pcl::PCLPointCloud2& cloud, const std::string& fiel
     if (type[k] != pcl::PCLPointField::FLOAT32 && type[k] != pcl::PCLPointField::FLOAT64)
       fail(ErrorKind::kUnsupported,
            field + ": PCD field '" + names[k] + "' must be float32 or float64 (TYPE F, SIZE 4 or 8)");
-    const std::size_t size = type[k] == pcl::PCLPointField::FLOAT32 ? 4 : 8;
-    if (static_cast<std::size_t>(offset[k]) + size > cloud.point_step)
+    const std::size_t bytes = type[k] == pcl::PCLPointField::FLOAT32 ? 4 : 8;
+    if (static_cast<std::size_t>(offset[k]) + bytes > cloud.point_step)
       fail(ErrorKind::kInvalidArgument, field + ": PCD field '" + names[k] + "' lies outside a point");
   }
   const std::size_t n = static_cast<std::size_t>(cloud.width) * cloud.height;
-  if (cloud.data.size() < n * cloud.point_step)
+  if (size < n * cloud.point_step)
     fail(ErrorKind::kInvalidArgument, field + ": PCD body is shorter than its header says");
   PointCloud out(n);
   for (std::size_t i = 0; i < n; ++i) {
-    const std::uint8_t* p = cloud.data.data() + i * cloud.point_step;
+    const std::uint8_t* p = data + i * cloud.point_step;
     for (int k = 0; k < 3; ++k) {
       if (type[k] == pcl::PCLPointField::FLOAT32) {
         float v;
@@ -374,6 +377,22 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
     fail(ErrorKind::kInvalidArgument, options.field + ": PCD header is inconsistent (FIELDS, SIZE, TYPE, COUNT, "
                                                       "WIDTH and HEIGHT do not add up, or header lines follow DATA)");
   int rc = 0;
+  if (data_type == 1) {
+    // Binary: the body is WIDTH x HEIGHT points of point_step bytes, exactly as PCL would
+    // copy it into cloud.data (readBodyBinary is a memcpy and a NaN scan); read x, y, z
+    // from the request's bytes in place instead of through that copy of the whole body.
+    const std::size_t body = bytes.size() > data_idx ? bytes.size() - data_idx : 0;
+    if (body < cloud.data.size())
+      fail(ErrorKind::kInvalidArgument, options.field + ": PCD binary body has " +
+                                            std::to_string(body) + " bytes, the header needs " +
+                                            std::to_string(cloud.data.size()));
+    const auto* in_place = reinterpret_cast<const std::uint8_t*>(bytes.data()) + data_idx;
+    pcl::PCLPointCloud2 layout = std::move(cloud);
+    layout.data = {};  // readHeader's zeroed buffer: not needed past the size checks
+    PointCloud out = extract_xyz(layout, in_place, body, options.field);
+    check_points(out, options);
+    return out;
+  }
   if (data_type == 0) {
     if (body_starts_with_header_line(bytes.substr(data_idx)))
       fail(ErrorKind::kInvalidArgument, options.field + ": PCD header lines follow DATA");
@@ -381,10 +400,6 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
     rc = pcl_call([&] { return reader.readBodyASCII(stream, cloud, version); }, options.field);
   } else {
     const std::size_t body = bytes.size() > data_idx ? bytes.size() - data_idx : 0;
-    if (data_type == 1 && body < cloud.data.size())
-      fail(ErrorKind::kInvalidArgument, options.field + ": PCD binary body has " +
-                                            std::to_string(body) + " bytes, the header needs " +
-                                            std::to_string(cloud.data.size()));
     if (data_type == 2) {
       if (body < 8) fail(ErrorKind::kInvalidArgument, options.field + ": PCD compressed body is truncated");
       std::uint32_t compressed = 0, uncompressed = 0;
@@ -404,7 +419,7 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
                   options.field);
   }
   if (rc < 0) fail(ErrorKind::kInvalidArgument, options.field + ": PCD body could not be parsed");
-  PointCloud out = extract_xyz(cloud, options.field);
+  PointCloud out = extract_xyz(cloud, cloud.data.data(), cloud.data.size(), options.field);
   check_points(out, options);
   return out;
 }
@@ -419,8 +434,13 @@ PointCloud decode_xyz_f32(std::string_view bytes, const LidarDecodeOptions& opti
                                    " points, more than the limit of " +
                                    std::to_string(options.max_points));
   PointCloud out(n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (int k = 0; k < 3; ++k) out[i][k] = load_f32_le(bytes.data() + 12 * i + 4 * k);
+  static_assert(sizeof(Point3f) == 12, "PointCloud is packed float32 xyz triples");
+  if constexpr (std::endian::native == std::endian::little) {
+    if (n > 0) std::memcpy(out.data(), bytes.data(), 12 * n);  // the one copy, as one block
+  } else {
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) out[i][k] = load_f32_le(bytes.data() + 12 * i + 4 * k);
+  }
   check_points(out, options);
   return out;
 }

@@ -201,23 +201,34 @@ ImageInfo probe_image(const std::uint8_t* data, std::size_t size, const ImageLim
   return info;
 }
 
-RgbImage decode_image(const std::uint8_t* data, std::size_t size, const ImageLimits& limits) {
-  const ImageInfo info = probe_image(data, size, limits);
+namespace {
+
+// Decodes at 1/factor (factor > 1 only for JPEG: libjpeg's DCT scaling, whose output is
+// ceil(original / factor) on each side) and converts to RGB.
+RgbImage decode_checked(const std::uint8_t* data, std::size_t size, const ImageInfo& info,
+                        int factor) {
   if (info.format == ImageFormat::kJpeg && !jpeg_has_end(data, size))
     invalid("truncated JPEG: no end-of-image marker");
   if (info.format == ImageFormat::kPng && !png_has_end(data, size))
     invalid("truncated PNG: no IEND chunk");
+  int flags = cv::IMREAD_COLOR;
+  if (factor == 2) flags = cv::IMREAD_REDUCED_COLOR_2;
+  if (factor == 4) flags = cv::IMREAD_REDUCED_COLOR_4;
+  if (factor == 8) flags = cv::IMREAD_REDUCED_COLOR_8;
   cv::Mat bgr;
   try {
     const cv::Mat buf(1, static_cast<int>(size), CV_8U, const_cast<std::uint8_t*>(data));
-    bgr = cv::imdecode(buf, cv::IMREAD_COLOR | cv::IMREAD_IGNORE_ORIENTATION);
+    bgr = cv::imdecode(buf, flags | cv::IMREAD_IGNORE_ORIENTATION);
   } catch (const cv::Exception& e) {
     invalid(std::string("corrupt image: ") + e.what());
   }
   const char* fmt = info.format == ImageFormat::kPng ? "PNG" : "JPEG";
   if (bgr.empty() || bgr.type() != CV_8UC3)
     invalid(std::string("corrupt ") + fmt + ": cannot be decoded");
-  if (bgr.cols != static_cast<int>(info.width) || bgr.rows != static_cast<int>(info.height))
+  const auto reduced = [factor](std::uint32_t v) {
+    return static_cast<int>((v + static_cast<std::uint32_t>(factor) - 1) / factor);
+  };
+  if (bgr.cols != reduced(info.width) || bgr.rows != reduced(info.height))
     invalid(std::string("corrupt ") + fmt + ": decoded size differs from its header");
   RgbImage out;
   out.width = bgr.cols;
@@ -225,6 +236,34 @@ RgbImage decode_image(const std::uint8_t* data, std::size_t size, const ImageLim
   out.pixels.resize(static_cast<std::size_t>(out.width) * out.height * 3);
   cv::Mat rgb(out.height, out.width, CV_8UC3, out.pixels.data());
   cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  return out;
+}
+
+}  // namespace
+
+RgbImage decode_image(const std::uint8_t* data, std::size_t size, const ImageLimits& limits) {
+  const ImageInfo info = probe_image(data, size, limits);
+  return decode_checked(data, size, info, 1);
+}
+
+int reduced_decode_factor(ImageFormat format, std::uint32_t width, std::uint32_t height,
+                          int image_size) {
+  if (format != ImageFormat::kJpeg || image_size <= 0) return 1;
+  const std::uint64_t short_side = std::min(width, height);
+  const std::uint64_t need =
+      std::uint64_t{kReducedDecodeMultiple} * static_cast<std::uint64_t>(image_size);
+  for (const std::uint64_t k : {8, 4, 2})
+    if ((short_side + k - 1) / k >= need) return static_cast<int>(k);
+  return 1;
+}
+
+ModelImage decode_image_for_model(const std::uint8_t* data, std::size_t size, int image_size,
+                                  const ImageLimits& limits) {
+  ModelImage out;
+  out.original = probe_image(data, size, limits);
+  out.factor = reduced_decode_factor(out.original.format, out.original.width,
+                                     out.original.height, image_size);
+  out.rgb = decode_checked(data, size, out.original, out.factor);
   return out;
 }
 
@@ -290,7 +329,8 @@ std::vector<float> preprocess_rgb(const RgbImage& image, const PreprocessConfig&
 std::vector<float> preprocess_image(const std::uint8_t* data, std::size_t size,
                                     const PreprocessConfig& config) {
   config.validate();
-  return preprocess_rgb(decode_image(data, size, config.limits), config);
+  return preprocess_rgb(decode_image_for_model(data, size, config.image_size, config.limits).rgb,
+                        config);
 }
 
 }  // namespace olivia::model

@@ -212,13 +212,18 @@ model::ImageLimits image_limits(const ServerConfig& c) {
   return l;
 }
 
-ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c) {
+ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c,
+                                int model_image_size) {
   if (bytes.empty()) bad_request(name + ": empty image");
   ImageUpload u;
   const auto* data = reinterpret_cast<const std::uint8_t*>(bytes.data());
-  u.rgb = with_field(name, [&] { return model::decode_image(data, bytes.size(), image_limits(c)); });
-  const auto info = model::probe_image(data, bytes.size(), image_limits(c));
-  u.mime = info.format == model::ImageFormat::kPng ? "image/png" : "image/jpeg";
+  auto decoded = with_field(name, [&] {
+    return model::decode_image_for_model(data, bytes.size(), model_image_size, image_limits(c));
+  });
+  u.rgb = std::move(decoded.rgb);
+  u.width = static_cast<int>(decoded.original.width);
+  u.height = static_cast<int>(decoded.original.height);
+  u.mime = decoded.original.format == model::ImageFormat::kPng ? "image/png" : "image/jpeg";
   u.sha256 = sha256_hex(bytes);
   u.bytes = std::move(bytes);
   return u;

@@ -39,13 +39,19 @@ std::string base64_encode(const std::string& in);
 store::Page page_from(const Request& req, int max_limit);
 std::int64_t id_param(const Request& req, const char* name = "id");
 
-// A decoded image upload.
+// A decoded image upload: `rgb` is what the image encoder is fed (decoded at reduced size
+// for a JPEG when model_image_size > 0, see model::decode_image_for_model); width and
+// height are the original's, from its header (what is stored and reported).
 struct ImageUpload {
   std::string bytes, sha256, mime;
+  int width = 0, height = 0;
   model::RgbImage rgb;
 };
 model::ImageLimits image_limits(const ServerConfig& c);
-ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c);
+// model_image_size: the serving model's input size N (its PreprocessConfig::image_size);
+// 0 decodes at full size. Limits are checked on the original size before decoding.
+ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c,
+                                int model_image_size = 0);
 
 // LiDAR from a JSON value: {"format": "xyz_f32"|"pcd"|"json", "data": base64} or
 // {"points": [[x,y,z], ...]} or a bare array of points.

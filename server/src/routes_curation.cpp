@@ -38,9 +38,10 @@ struct CheckedUpload {
 };
 
 CheckedUpload check_upload(App& app, std::string bytes, const std::string& name) {
-  auto u = decode_image_upload(std::move(bytes), name, app.config());
-  CheckedUpload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.rgb.width, u.rgb.height, {}};
-  if (auto m = app.model().get()) {
+  const auto m = app.model().get();
+  auto u = decode_image_upload(std::move(bytes), name, app.config(), m ? m->preprocess.image_size : 0);
+  CheckedUpload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.width, u.height, {}};
+  if (m) {
     const auto e = with_field(name, [&] { return m->embed_image(u.rgb); });
     out.embedding.assign(e.data(), e.data() + e.size());
   }

@@ -111,12 +111,12 @@ std::string part_text(const Request& req, const char* name) {
   return p ? p->content : std::string();
 }
 
-PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
+PlanBody parse_plan(const Request& req, const ServerConfig& cfg, int model_image_size) {
   PlanBody b;
   if (req.is_multipart()) {
     const auto* img = req.part("image");
     if (!img) bad_request("image: missing (a multipart part named 'image')");
-    b.image = decode_image_upload(img->content, "image", cfg);
+    b.image = decode_image_upload(img->content, "image", cfg, model_image_size);
     if (const auto* l = req.part("lidar")) b.lidar = lidar_from_part(*l, part_text(req, "lidar_format"), cfg);
     const auto goal = part_text(req, "goal");
     if (goal.empty()) bad_request("goal: missing (a part named 'goal' holding {\"x\", \"y\", \"phi\"})");
@@ -136,7 +136,7 @@ PlanBody parse_plan(const Request& req, const ServerConfig& cfg) {
   }
   const auto j = json_body(req);
   b.image = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
-                                "image", cfg);
+                                "image", cfg, model_image_size);
   if (const auto* l = field(j, "lidar")) b.lidar = lidar_from_json(*l, "lidar", cfg);
   const auto* g = field(j, "goal");
   if (!g) bad_request("goal: missing (an object {x, y, phi})");
@@ -179,7 +179,7 @@ Response plan(App& app, Request& req) {
   const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   auto t0 = std::chrono::steady_clock::now();
-  PlanBody b = parse_plan(req, app.config());
+  PlanBody b = parse_plan(req, app.config(), m->preprocess.image_size);
   const double t_decode = ms_since(t0);
   PlanInput in;
   in.image = &b.image.rgb;
@@ -208,8 +208,8 @@ Response plan(App& app, Request& req) {
       BufferedFrame f;
       f.sha256 = b.image.sha256;
       f.mime = b.image.mime;
-      f.width = b.image.rgb.width;
-      f.height = b.image.rgb.height;
+      f.width = b.image.width;
+      f.height = b.image.height;
       f.robot_id = b.robot_id;
       f.embedding.assign(out.image_embedding.data(), out.image_embedding.data() + out.image_embedding.size());
       f.bytes = std::move(b.image.bytes);
@@ -278,7 +278,7 @@ Response retrieve(App& app, Request& req) {
   if (req.is_multipart()) {
     const auto* p = req.part("image");
     if (!p) bad_request("image: missing (a multipart part named 'image')");
-    img = decode_image_upload(p->content, "image", app.config());
+    img = decode_image_upload(p->content, "image", app.config(), m->preprocess.image_size);
     if (const auto* kp = req.part("k")) {
       nlohmann::json kj = parse_request_json(kp->content, "k");
       k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, app.config().max_k);
@@ -286,7 +286,7 @@ Response retrieve(App& app, Request& req) {
   } else {
     const auto j = json_body(req);
     img = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
-                              "image", app.config());
+                              "image", app.config(), m->preprocess.image_size);
     k = int_field(j, "k", "k", false, 1, app.config().max_k, 5);
   }
   const auto q = with_field("image", [&] { return m->embed_image(img.rgb); });
@@ -332,7 +332,7 @@ Response embed_image(App& app, Request& req) {
   nlohmann::json out = nlohmann::json::array();
   for (std::size_t i = 0; i < blobs.size(); ++i) {
     const auto name = "images[" + std::to_string(i) + "]";
-    auto img = decode_image_upload(std::move(blobs[i]), name, app.config());
+    auto img = decode_image_upload(std::move(blobs[i]), name, app.config(), m->preprocess.image_size);
     out.push_back(vec_json(with_field(name, [&] { return m->embed_image(img.rgb); })));
   }
   return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});

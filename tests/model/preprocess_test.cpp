@@ -4,11 +4,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
+#include <tuple>
 
 #include "olivia/model/error.hpp"
 
@@ -295,6 +297,132 @@ TEST(Config, ValidateListsProblems) {
             ErrorKind::kInvalidArgument);
   EXPECT_EQ(kind_of([&] { (void)preprocess_rgb(nullptr, 2, 2); }), ErrorKind::kInvalidArgument);
   EXPECT_EQ(kind_of([&] { (void)preprocess_rgb(rgb.data(), 0, 2); }), ErrorKind::kInvalidArgument);
+}
+
+// --- Reduced-size decoding (decode_image_for_model) --------------------------------------
+
+// A camera-like test frame: smooth gradients, a few hard edges and mild noise, so the
+// JPEG has real high-frequency content for the DCT scaling to drop.
+cv::Mat camera_like_bgr(int w, int h) {
+  cv::Mat img(h, w, CV_8UC3);
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> noise(-6, 6);
+  for (int y = 0; y < h; ++y) {
+    auto* row = img.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < w; ++x) {
+      const int band = ((x * 7 / w) + (y * 5 / h)) % 2 ? 60 : 0;
+      row[x] = cv::Vec3b(cv::saturate_cast<std::uint8_t>(255 * x / w - band + noise(rng)),
+                         cv::saturate_cast<std::uint8_t>(255 * y / h + noise(rng)),
+                         cv::saturate_cast<std::uint8_t>(128 + band + noise(rng)));
+    }
+  }
+  return img;
+}
+
+TEST(ReducedDecode, FactorKeepsTheShorterSideAtTwiceTheModelInput) {
+  const auto jpeg = ImageFormat::kJpeg;
+  EXPECT_EQ(kReducedDecodeMultiple, 2);
+  // Lite model, N = 64: the shorter side must stay >= 128.
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1920, 1080, 64), 8);  // 135
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1080, 1920, 64), 8);  // portrait: the same
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1280, 720, 64), 4);   // 180 (90 at 1/8)
+  EXPECT_EQ(reduced_decode_factor(jpeg, 640, 480, 64), 2);    // 240 (120 at 1/4)
+  EXPECT_EQ(reduced_decode_factor(jpeg, 320, 240, 64), 1);    // 120 at 1/2
+  EXPECT_EQ(reduced_decode_factor(jpeg, 160, 120, 64), 1);
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1100, 1017, 64), 8);  // ceil(1017 / 8) = 128
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1100, 1016, 64), 4);  // 1016 / 8 = 127 < 128
+  // CLIP ViT-B at 224: 448.
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1920, 1080, 224), 2);  // 540
+  EXPECT_EQ(reduced_decode_factor(jpeg, 4032, 3024, 224), 4);  // 756
+  EXPECT_EQ(reduced_decode_factor(jpeg, 640, 480, 224), 1);
+  // No reduced read for PNG; image_size <= 0 is a full decode.
+  EXPECT_EQ(reduced_decode_factor(ImageFormat::kPng, 1920, 1080, 64), 1);
+  EXPECT_EQ(reduced_decode_factor(jpeg, 1920, 1080, 0), 1);
+}
+
+TEST(ReducedDecode, DecodesAtTheReducedSizeAndReportsTheOriginal) {
+  const Bytes jpg = encode(camera_like_bgr(1001, 777), ".jpg", 90);
+  const ModelImage m = decode_image_for_model(jpg.data(), jpg.size(), 64);
+  EXPECT_EQ(m.original.format, ImageFormat::kJpeg);
+  EXPECT_EQ(m.original.width, 1001u);
+  EXPECT_EQ(m.original.height, 777u);
+  EXPECT_EQ(m.factor, 4);  // ceil(777 / 4) = 195 >= 128, ceil(777 / 8) = 98 < 128
+  EXPECT_EQ(m.rgb.width, 251);  // ceil(1001 / 4), libjpeg's rounding
+  EXPECT_EQ(m.rgb.height, 195);
+  EXPECT_EQ(m.rgb.pixels.size(), std::size_t{251} * 195 * 3);
+  // PNG and image_size 0: full size, identical to decode_image.
+  const Bytes png = encode(camera_like_bgr(700, 500), ".png");
+  const ModelImage p = decode_image_for_model(png.data(), png.size(), 64);
+  EXPECT_EQ(p.factor, 1);
+  EXPECT_EQ(p.rgb.pixels, decode_image(png.data(), png.size()).pixels);
+  const ModelImage f = decode_image_for_model(jpg.data(), jpg.size(), 0);
+  EXPECT_EQ(f.factor, 1);
+  EXPECT_EQ(f.rgb.pixels, decode_image(jpg.data(), jpg.size()).pixels);
+}
+
+TEST(ReducedDecode, CloseToFullDecodeThenResize) {
+  // 1920x1080 at N = 64 decodes at 1/8 (240x135); 640x480 at 1/2. The model's input
+  // differs from full-decode-then-PIL-resize by well under a grey level on average
+  // (measured: mean 0.2-0.3, largest 2 grey levels).
+  for (const auto& [w, h, factor] : {std::tuple{1920, 1080, 8}, std::tuple{640, 480, 2},
+                                     std::tuple{1280, 720, 4}}) {
+    SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
+    const Bytes jpg = encode(camera_like_bgr(w, h), ".jpg", 90);
+    PreprocessConfig cfg;
+    cfg.image_size = 64;
+    EXPECT_EQ(decode_image_for_model(jpg.data(), jpg.size(), 64).factor, factor);
+    const auto reduced = preprocess_image(jpg.data(), jpg.size(), cfg);
+    const auto full = preprocess_rgb(decode_image(jpg.data(), jpg.size()), cfg);
+    ASSERT_EQ(reduced.size(), full.size());
+    double sum = 0, worst = 0;
+    const std::size_t plane = reduced.size() / 3;
+    for (std::size_t i = 0; i < reduced.size(); ++i) {
+      const double grey = std::abs(reduced[i] - full[i]) * kClipStd[i / plane] * 255.0;
+      sum += grey;
+      worst = std::max(worst, grey);
+    }
+    const double mean = sum / static_cast<double>(reduced.size());
+    EXPECT_LT(mean, 0.75) << "mean |difference| in grey levels";
+    EXPECT_LT(worst, 8.0) << "largest |difference| in grey levels";
+  }
+}
+
+TEST(ReducedDecode, LimitsAreCheckedOnTheOriginalSizeAndTruncationStillFails) {
+  const Bytes jpg = encode(camera_like_bgr(1920, 1080), ".jpg", 80);
+  ImageLimits lim;
+  lim.max_pixels = std::uint64_t{1920} * 1080 - 1;  // the 1/8 decode would be 240x135
+  EXPECT_EQ(kind_of([&] { (void)decode_image_for_model(jpg.data(), jpg.size(), 64, lim); }),
+            ErrorKind::kTooLarge);
+  lim = {};
+  lim.max_side = 1919;
+  EXPECT_EQ(kind_of([&] { (void)decode_image_for_model(jpg.data(), jpg.size(), 64, lim); }),
+            ErrorKind::kTooLarge);
+  PreprocessConfig cfg;
+  cfg.image_size = 64;
+  cfg.limits.max_pixels = std::uint64_t{1920} * 1080 - 1;
+  EXPECT_EQ(kind_of([&] { (void)preprocess_image(jpg.data(), jpg.size(), cfg); }),
+            ErrorKind::kTooLarge);
+  lim = {};
+  lim.max_pixels = std::uint64_t{1920} * 1080;
+  EXPECT_EQ(decode_image_for_model(jpg.data(), jpg.size(), 64, lim).factor, 8);
+  const Bytes cut(jpg.begin(), jpg.begin() + static_cast<std::ptrdiff_t>(jpg.size() / 2));
+  EXPECT_EQ(kind_of([&] { (void)decode_image_for_model(cut.data(), cut.size(), 64); }),
+            ErrorKind::kInvalidArgument);
+}
+
+TEST(ReducedDecode, MutatedLargeJpegsNeverCrash) {
+  std::mt19937 rng(13);
+  const Bytes seed = encode(camera_like_bgr(512, 384), ".jpg", 80);  // factor 2 at N = 64
+  for (int iter = 0; iter < 150; ++iter) {
+    Bytes b = seed;
+    const int edits = 1 + static_cast<int>(rng() % 8);
+    for (int e = 0; e < edits; ++e) b[rng() % b.size()] = static_cast<std::uint8_t>(rng());
+    try {
+      const ModelImage out = decode_image_for_model(b.data(), b.size(), 64);
+      ASSERT_EQ(out.rgb.pixels.size(), static_cast<std::size_t>(out.rgb.width) * out.rgb.height * 3);
+    } catch (const ModelError&) {
+    }
+  }
 }
 
 }  // namespace

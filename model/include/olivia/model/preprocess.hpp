@@ -84,7 +84,37 @@ ResizeCrop clip_resize_crop(int width, int height, int size);
 std::vector<float> preprocess_rgb(const std::uint8_t* rgb, int width, int height,
                                   const PreprocessConfig& config = {}, std::size_t row_stride = 0);
 std::vector<float> preprocess_rgb(const RgbImage& image, const PreprocessConfig& config = {});
-// decode_image with config.limits, then preprocess_rgb.
+
+// --- Decoding at the cost of the model, not of the camera --------------------------------
+// A JPEG is decoded at 1/2, 1/4 or 1/8 of its size where that leaves enough pixels for
+// the model: libjpeg scales in the DCT domain (OpenCV's IMREAD_REDUCED_COLOR_k), so the
+// reduced decode costs a fraction of the full one and is itself a low-pass. The factor is
+// the largest k in {1, 2, 4, 8} whose reduced shorter side, ceil(short / k), is still at
+// least kReducedDecodeMultiple * image_size; the antialiased resize to image_size then
+// does the rest. PNG has no reduced read: factor 1 (full decode). Every path that feeds
+// the image encoder from encoded bytes (the daemon's uploads, olivia train / embed, the
+// LLU fine-tune from stored images) goes through decode_image_for_model, so training and
+// serving see the same pixels.
+inline constexpr int kReducedDecodeMultiple = 2;
+
+// The reduction factor (1, 2, 4 or 8) for an image of width x height in format f feeding
+// a model of input size image_size (image_size <= 0: 1, a full decode).
+int reduced_decode_factor(ImageFormat format, std::uint32_t width, std::uint32_t height,
+                          int image_size);
+
+struct ModelImage {
+  ImageInfo original;  // format and size from the header (what a caller reports)
+  int factor = 1;      // decoded at ceil(original / factor)
+  RgbImage rgb;
+};
+
+// probe_image with limits (checked on the original size, before anything is decoded), the
+// same truncation checks as decode_image, then a decode at reduced_decode_factor's size.
+// image_size <= 0 decodes at full size (decode_image).
+ModelImage decode_image_for_model(const std::uint8_t* data, std::size_t size, int image_size,
+                                  const ImageLimits& limits = {});
+
+// decode_image_for_model with config.image_size and config.limits, then preprocess_rgb.
 std::vector<float> preprocess_image(const std::uint8_t* data, std::size_t size,
                                     const PreprocessConfig& config = {});
 
