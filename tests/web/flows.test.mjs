@@ -134,8 +134,8 @@ test('JSONL import (idempotent, per-line results) and export with provenance', a
   const sha = img.sha256;
   const lines = [
     JSON.stringify({ image_sha256: sha, long: 'A person walks a dog along the wall.', short: 'slow down', source: 'teacher:gpt-4o' }),
-    JSON.stringify({ image_id: img.id, long: 'The dog crosses in front.', short: 'stop', source: 'operator:bob' }),
-    JSON.stringify({ image_sha256: '0'.repeat(64), long: 'no such image', short: 'x', source: 'operator:bob' }),
+    JSON.stringify({ image_id: img.id, long: 'The dog crosses in front.', short: 'stop', source: 'operator:alice' }),
+    JSON.stringify({ image_sha256: '0'.repeat(64), long: 'no such image', short: 'x', source: 'operator:alice' }),
   ].join('\n');
   await withPage({}, async (page) => {
     await page.olivia.allowing(/status of 4\d\d/, async () => {
