@@ -136,5 +136,41 @@ TEST(Safety, AtTheGoalTheRobotAlignsWithPhiAndComesToRest) {
   EXPECT_LT(std::hypot(u.x - 0.02, u.y), gc.reach_tolerance);
 }
 
+// Closed loop: a planner that always proposes a straight line at 1 m/s (as the TPN did
+// for a goal 0.2 m ahead: poses to 0.39 m), cut at the goal, tracked by the PID and
+// handed to the goal command once reached. The robot never passes the goal by more than
+// the tolerance and comes to rest.
+TEST(Safety, AGoalJustAheadIsNotOvershotInClosedLoop) {
+  ControllerConfig cc;
+  GoalConfig gc;
+  Unicycle u;
+  double furthest = 0;
+  int ticks = 0;
+  for (; ticks < 300; ++ticks) {
+    const auto g = u.goal_in_robot_frame(0.2, 0.0, 0, false);
+    const auto rep = goal_report(g, gc);
+    if (rep.reached() && std::abs(u.v) < 1e-9 && std::abs(u.w) < 1e-9) break;
+    VelocityCommand cmd;
+    if (rep.mode == GoalMode::kTrack) {
+      auto poses = straight(0.4);  // 0.4 s apart at 1 m/s
+      clamp_to_goal(poses, g, gc);
+      cmd = pid_follow(poses, 0.4, {0, 0, 0}, 0.0, u.v, u.w, cc, nullptr);
+    } else {
+      cmd = goal_command(rep, g, u.v, u.w, cc);
+    }
+    u.step(cmd, cc.control_dt);
+    furthest = std::max(furthest, u.x);
+  }
+  EXPECT_LT(ticks, 300) << "never came to rest";
+  EXPECT_LE(furthest, 0.2 + gc.reach_tolerance);
+  EXPECT_LT(std::hypot(u.x - 0.2, u.y), gc.reach_tolerance);
+  // Without the cut, the same loop runs far past it: the test can fail.
+  Unicycle free;
+  for (int i = 0; i < 20; ++i) {
+    free.step(pid_follow(straight(0.4), 0.4, {0, 0, 0}, 0.0, free.v, free.w, cc, nullptr), cc.control_dt);
+  }
+  EXPECT_GT(free.x, 0.2 + gc.reach_tolerance);
+}
+
 }  // namespace
 }  // namespace olivia::model
