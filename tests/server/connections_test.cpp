@@ -178,6 +178,25 @@ RobotLog run_robot(int port, int id, milliseconds period, milliseconds duration)
   return log;
 }
 
+// The CPU one plan costs on this build and machine now (median of 5 sequential plans,
+// ms). The fleet tests below offer a fixed plan rate; a sanitizer build plans 10-20x
+// slower, where that rate exceeds the cores and the tests would measure the CPU, not
+// the connection handling. They skip there (saying so); the other tests here still run.
+double plan_cost_ms(int port) {
+  httplib::Client c("127.0.0.1", port);
+  c.set_read_timeout(30, 0);
+  const std::string body = olivia::test::plan_body(99, /*store=*/false).dump();
+  std::vector<double> ms;
+  for (int i = 0; i < 6; ++i) {
+    const auto t = Clock::now();
+    auto r = c.Post("/v1/plan", body, "application/json");
+    if (i > 0 && r && r->status == 200) ms.push_back(ms_since(t));  // the first one warms up
+  }
+  if (ms.empty()) return 1e9;
+  std::sort(ms.begin(), ms.end());
+  return ms[ms.size() / 2];
+}
+
 std::vector<RobotLog> run_fleet(int port, int robots, milliseconds period, milliseconds duration) {
   std::vector<RobotLog> logs(static_cast<std::size_t>(robots));
   std::vector<std::thread> threads;
@@ -194,6 +213,10 @@ std::vector<RobotLog> run_fleet(int port, int robots, milliseconds period, milli
 TEST(Connections, ManyKeepAliveRobotsAt5HzWithFewWorkersAllGetTheirPlans) {
   Daemon d({"--threads", "8"});
   const int robots = 24;
+  // 120 plans/s: well within two cores at the release build's few ms a plan.
+  if (const double ms = plan_cost_ms(d.port()); ms > 12.0) {
+    GTEST_SKIP() << "a plan costs " << ms << " ms here (a sanitizer build?): 120 plans/s would exceed the cores";
+  }
   const auto logs = run_fleet(d.port(), robots, milliseconds(200), seconds(4));
   for (int i = 0; i < robots; ++i) {
     const auto& l = logs[static_cast<std::size_t>(i)];
@@ -211,6 +234,10 @@ TEST(Connections, ManyKeepAliveRobotsAt5HzWithFewWorkersAllGetTheirPlans) {
 TEST(Connections, OverloadIsAnsweredFastAndNoRobotStarves) {
   Daemon d({"--threads", "16", "--plan-workers", "1", "--plan-queue", "4"});
   const int robots = 32;
+  // Every robot must win a slot among ~3 s / plan cost grants: hundreds at a few ms.
+  if (const double ms = plan_cost_ms(d.port()); ms > 15.0) {
+    GTEST_SKIP() << "a plan costs " << ms << " ms here (a sanitizer build?): too few grants in 3 s for 32 robots";
+  }
   const auto logs = run_fleet(d.port(), robots, milliseconds(40), seconds(3));
   int planned = 0, refused = 0;
   for (int i = 0; i < robots; ++i) {
