@@ -118,7 +118,9 @@ void send_now(int fd, const std::string& bytes) {
 
 int poll_ms(Clock::time_point until) {
   if (until == kNever) return -1;
-  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now()).count();
+  // Rounded up: poll must not wake before the deadline (then the read would fail as a
+  // timeout that the deadline check does not see, and the client get 400, not 408).
+  const auto left = std::chrono::ceil<std::chrono::milliseconds>(until - Clock::now()).count();
   return left <= 0 ? 0 : static_cast<int>(std::min<long long>(left, 1 << 30));
 }
 
@@ -588,7 +590,10 @@ class ConnStream final : public httplib::Stream {
     for (;;) {
       const int r = ::poll(&p, 1, poll_ms(until));
       if (r > 0) return (p.revents & (what | POLLHUP | POLLERR)) != 0;
-      if (r == 0) return false;
+      if (r == 0) {
+        if (until != kNever && Clock::now() < until) continue;  // woke early: wait the rest
+        return false;
+      }
       if (errno != EINTR) return false;
     }
   }

@@ -7,12 +7,15 @@ namespace olivia::server {
 namespace {
 
 const std::string kBoundary = "----formdata-undici-0123456789";
+// Binary content with CRLFs, dashes and a NUL that are not a delimiter.
+const char kBinary[] = "\x89PNG\r\n--not-a-boundary\r\n\0bytes";
+const std::string kContent(kBinary, sizeof kBinary - 1);
 
 std::string two_parts(const std::string& tail) {
   return "--" + kBoundary + "\r\n" +
          "Content-Disposition: form-data; name=\"image\"; filename=\"frame.png\"\r\n"
          "Content-Type: image/png\r\n\r\n" +
-         std::string("\x89PNG\r\n--not-a-boundary\r\n\0bytes", 32) + "\r\n--" + kBoundary + "\r\n" +
+         kContent + "\r\n--" + kBoundary + "\r\n" +
          "Content-Disposition: form-data; name=\"goal\"\r\n\r\n" + R"({"x": 1, "y": 0})" + "\r\n--" + kBoundary +
          "--" + tail;
 }
@@ -25,7 +28,7 @@ TEST(Multipart, TheCloseDelimiterNeedsNoCrlfAfterIt) {
     EXPECT_EQ(parts[0].name, "image");
     EXPECT_EQ(parts[0].filename, "frame.png");
     EXPECT_EQ(parts[0].content_type, "image/png");
-    EXPECT_EQ(parts[0].content, std::string("\x89PNG\r\n--not-a-boundary\r\n\0bytes", 32));
+    EXPECT_EQ(parts[0].content, kContent);
     EXPECT_EQ(parts[1].name, "goal");
     EXPECT_EQ(parts[1].content, R"({"x": 1, "y": 0})");
   }
