@@ -1,10 +1,7 @@
 #!/usr/bin/env python3
 """Plan request bodies from a generated data set (olivia sim generate), for wrk.
 
-  make_bodies.py DATASET_DIR OUT_DIR [N] [--jpeg WxH]
-
---jpeg WxH: the camera frame as a robot's camera sends it: the sim frame scaled to WxH
-and encoded as JPEG (quality 90) with ImageMagick's `convert` (Debian: imagemagick).
+  make_bodies.py DATASET_DIR OUT_DIR [N]
 
 Writes OUT_DIR/body-NNN.json: {"image": base64 PNG, "lidar": {"format": "pcd", "data":
 base64 PCD}, "goal": {...}, "robot_id": "bench", "store": false} from the first N
@@ -15,7 +12,6 @@ long and short captions (for the llu_update phase).
 import base64
 import json
 import os
-import subprocess
 import sys
 
 BOUNDARY = "olivia-bench-boundary-7e1f"
@@ -29,8 +25,7 @@ def multipart(image: bytes, lidar: bytes, goal: dict) -> bytes:
         if ctype:
             head += "\r\nContent-Type: " + ctype
         return b"--" + BOUNDARY.encode() + b"\r\n" + head.encode() + b"\r\n\r\n" + content + b"\r\n"
-    png = image[:4] == b"\x89PNG"
-    return (part("image", image, "image/png" if png else "image/jpeg", "frame.png" if png else "frame.jpg") + part("lidar", lidar, "application/octet-stream", "scan.pcd")
+    return (part("image", image, "image/png", "frame.png") + part("lidar", lidar, "application/octet-stream", "scan.pcd")
             + part("lidar_format", b"pcd") + part("goal", json.dumps(goal).encode())
             + part("robot_id", b"bench") + part("store", b"false") + b"--" + BOUNDARY.encode() + b"--\r\n")
 
@@ -39,14 +34,8 @@ def main() -> int:
     if len(sys.argv) < 3:
         print(__doc__, file=sys.stderr)
         return 2
-    args = sys.argv[1:]
-    jpeg = None
-    if "--jpeg" in args:
-        i = args.index("--jpeg")
-        jpeg = args[i + 1]
-        del args[i:i + 2]
-    src, out = args[0], args[1]
-    n = int(args[2]) if len(args) > 2 else 16
+    src, out = sys.argv[1], sys.argv[2]
+    n = int(sys.argv[3]) if len(sys.argv) > 3 else 16
     os.makedirs(out, exist_ok=True)
     written = 0
     with open(os.path.join(src, "manifest.jsonl")) as f, open(os.path.join(out, "captions.jsonl"), "w") as caps:
@@ -56,9 +45,6 @@ def main() -> int:
             m = json.loads(line)
             with open(os.path.join(src, m["image"]), "rb") as img:
                 image = img.read()
-            if jpeg:
-                image = subprocess.run(["convert", "png:-", "-resize", jpeg + "!", "-quality", "90", "jpeg:-"],
-                                       input=image, capture_output=True, check=True).stdout
             with open(os.path.join(src, m["lidar"]), "rb") as pcd:
                 lidar = pcd.read()
             gx, gy, gphi = m["goal"]

@@ -9,7 +9,6 @@
 # and again with SLOW slow clients open for each N of SLOW_ROBOTS. Prints one JSON line
 # per run and a markdown table (daemon_cpus: the share of the cores the daemon used).
 # Environment: MODEL, ROBOTS ("10 40 80"), SLOW_ROBOTS ("80"), SLOW (100), DURATION (20 s per run),
-# JPEG (e.g. 1920x1080: camera-size JPEG frames instead of the sim's 160x120 PNGs),
 # HZ (5), KIND (json), PORT (18481), DAEMON_ARGS, BODIES (a directory of body-*.json to
 # use instead of generated sim frames, e.g. real-size camera frames).
 set -euo pipefail
@@ -31,7 +30,7 @@ trap cleanup EXIT
 if [ -z "${BODIES:-}" ]; then
   "$BUILD/client/olivia" sim generate --out "$W/frames" --split test --episodes 8 --frames-per-episode 8 \
     --seed 11 --threads 2 >/dev/null 2>&1
-  python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 ${JPEG:+--jpeg "$JPEG"} >&2
+  python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
   BODIES="$W/bodies"
 fi
 # Several slow clients and 80 robots come from one address.
