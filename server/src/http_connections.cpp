@@ -116,6 +116,32 @@ void send_now(int fd, const std::string& bytes) {
   }
 }
 
+// The address and port of a socket's end: getpeername (remote) or getsockname (local).
+// False (ip empty, port 0) when the call fails or the family is not IPv4/IPv6.
+bool endpoint(int fd, bool remote, std::string& ip, int& port) {
+  sockaddr_storage ss{};
+  socklen_t len = sizeof ss;
+  ip.clear();
+  port = 0;
+  const int r = remote ? ::getpeername(fd, reinterpret_cast<sockaddr*>(&ss), &len)
+                       : ::getsockname(fd, reinterpret_cast<sockaddr*>(&ss), &len);
+  if (r != 0) return false;
+  char host[INET6_ADDRSTRLEN] = {0};
+  if (ss.ss_family == AF_INET) {
+    const auto* a = reinterpret_cast<const sockaddr_in*>(&ss);
+    ::inet_ntop(AF_INET, &a->sin_addr, host, sizeof host);
+    port = ntohs(a->sin_port);
+  } else if (ss.ss_family == AF_INET6) {
+    const auto* a = reinterpret_cast<const sockaddr_in6*>(&ss);
+    ::inet_ntop(AF_INET6, &a->sin6_addr, host, sizeof host);
+    port = ntohs(a->sin6_port);
+  } else {
+    return false;
+  }
+  ip = host;
+  return true;
+}
+
 int poll_ms(Clock::time_point until) {
   if (until == kNever) return -1;
   // Rounded up: poll must not wake before the deadline (then the read would fail as a
@@ -204,23 +230,9 @@ struct ConnectionServer::Impl {
   // ---- admission (accept thread) ----
 
   void admit(int fd) {
-    sockaddr_storage ss{};
-    socklen_t len = sizeof ss;
-    std::string ip = "?";
+    std::string ip;
     int port = 0;
-    if (::getpeername(fd, reinterpret_cast<sockaddr*>(&ss), &len) == 0) {
-      char host[INET6_ADDRSTRLEN] = {0};
-      if (ss.ss_family == AF_INET) {
-        const auto* a = reinterpret_cast<const sockaddr_in*>(&ss);
-        ::inet_ntop(AF_INET, &a->sin_addr, host, sizeof host);
-        port = ntohs(a->sin_port);
-      } else if (ss.ss_family == AF_INET6) {
-        const auto* a = reinterpret_cast<const sockaddr_in6*>(&ss);
-        ::inet_ntop(AF_INET6, &a->sin6_addr, host, sizeof host);
-        port = ntohs(a->sin6_port);
-      }
-      ip = host;
-    }
+    if (!endpoint(fd, /*remote=*/true, ip, port)) ip = "?";
     const int flags = ::fcntl(fd, F_GETFL, 0);
     ::fcntl(fd, F_SETFL, flags | O_NONBLOCK);
     const int yes = 1;
@@ -562,22 +574,7 @@ class ConnStream final : public httplib::Stream {
     port = c_.port;
   }
   void get_local_ip_and_port(std::string& ip, int& port) const override {
-    sockaddr_storage ss{};
-    socklen_t len = sizeof ss;
-    ip.clear();
-    port = 0;
-    if (::getsockname(c_.fd, reinterpret_cast<sockaddr*>(&ss), &len) != 0) return;
-    char host[INET6_ADDRSTRLEN] = {0};
-    if (ss.ss_family == AF_INET) {
-      const auto* a = reinterpret_cast<const sockaddr_in*>(&ss);
-      ::inet_ntop(AF_INET, &a->sin_addr, host, sizeof host);
-      port = ntohs(a->sin_port);
-    } else if (ss.ss_family == AF_INET6) {
-      const auto* a = reinterpret_cast<const sockaddr_in6*>(&ss);
-      ::inet_ntop(AF_INET6, &a->sin6_addr, host, sizeof host);
-      port = ntohs(a->sin6_port);
-    }
-    ip = host;
+    endpoint(c_.fd, /*remote=*/false, ip, port);
   }
   socket_t socket() const override { return c_.fd; }
 
