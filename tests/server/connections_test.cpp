@@ -8,6 +8,7 @@
 // generous (they catch a starved robot waiting 15 s, not a slow machine).
 #include "daemon_helpers.hpp"
 #include "process.hpp"
+#include "raw_socket.hpp"
 #include "test_support.hpp"
 
 #include <gtest/gtest.h>
@@ -88,37 +89,8 @@ class Daemon {
   std::atomic<bool> stop_drain_{false};
 };
 
-// A raw TCP connection to 127.0.0.1:port, from `source` (any 127/8 address) when given.
-int connect_raw(int port, const char* source = nullptr) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (source) {
-    sockaddr_in src{};
-    src.sin_family = AF_INET;
-    ::inet_pton(AF_INET, source, &src.sin_addr);
-    if (::bind(fd, reinterpret_cast<sockaddr*>(&src), sizeof src) != 0) {
-      ::close(fd);
-      return -1;
-    }
-  }
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-bool send_all(int fd, const std::string& s) {
-  for (std::size_t off = 0; off < s.size();) {
-    const auto n = ::send(fd, s.data() + off, s.size() - off, MSG_NOSIGNAL);
-    if (n <= 0) return false;
-    off += static_cast<std::size_t>(n);
-  }
-  return true;
-}
+using olivia::test::connect_loopback;
+using olivia::test::send_all;
 
 // Reads until the server closes or `quiet` passes without a byte; `closed` says which.
 std::string read_until_quiet(int fd, milliseconds quiet, bool* closed = nullptr) {
@@ -270,20 +242,20 @@ TEST(Connections, SlowClientsHoldNoWorkerAndAreCutOffAtTheDeadline) {
   std::vector<Slow> slow;
   const auto start = Clock::now();
   for (int i = 0; i < 16; ++i) {
-    const int fd = connect_raw(d.port());
+    const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
     ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nX-Slow: "));
     slow.push_back({fd});
   }
   {  // a slow body: complete headers, then a byte at a time
-    const int fd = connect_raw(d.port());
+    const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
     ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                              "Content-Length: 5000\r\n\r\n{"));
     slow.push_back({fd});
   }
   {  // a slow chunked body: a worker reads it, under the same deadline
-    const int fd = connect_raw(d.port());
+    const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
     ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                              "Transfer-Encoding: chunked\r\n\r\nfff\r\n{"));  // the drip stays inside this chunk
@@ -357,7 +329,7 @@ TEST(Connections, PastTheConnectionCapsANewConnectionGetsAFast503) {
   // daemon has seen the readiness probe's connection close, that one still counts.
   auto hold = [&](const char* source) {
     for (int attempt = 0; attempt < 50; ++attempt) {
-      const int fd = connect_raw(d.port(), source);
+      const int fd = connect_loopback(d.port(), source);
       if (fd >= 0 && send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n") &&
           read_until_quiet(fd, milliseconds(300)).rfind("HTTP/1.1 200", 0) == 0) {
         return fd;
@@ -372,7 +344,7 @@ TEST(Connections, PastTheConnectionCapsANewConnectionGetsAFast503) {
   held.push_back(hold("127.0.0.2"));
   for (int fd : held) ASSERT_GE(fd, 0);  // 5 open, 4 of them from 127.0.0.1
   auto refused = [&](const char* source) {
-    const int fd = connect_raw(d.port(), source);
+    const int fd = connect_loopback(d.port(), source);
     EXPECT_GE(fd, 0);
     const auto t = Clock::now();
     send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n");
@@ -417,7 +389,7 @@ TEST(Connections, IdleKeepAliveConnectionsHoldNoWorkerAndAreClosed) {
   Daemon d({"--threads", "2", "--keep-alive", "1"});
   std::vector<int> idle;
   for (int i = 0; i < 20; ++i) {
-    const int fd = connect_raw(d.port());
+    const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
     ASSERT_TRUE(send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
     EXPECT_EQ(read_until_quiet(fd, milliseconds(300)).rfind("HTTP/1.1 200", 0), 0u);
@@ -431,7 +403,7 @@ TEST(Connections, IdleKeepAliveConnectionsHoldNoWorkerAndAreClosed) {
   EXPECT_EQ(r->status, 200);
   EXPECT_LT(ms_since(t), 500.0);
   // Pipelining: two requests in one write, two answers in order.
-  const int p = connect_raw(d.port());
+  const int p = connect_loopback(d.port());
   ASSERT_TRUE(send_all(p, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\nGET /readyz HTTP/1.1\r\nHost: x\r\n\r\n"));
   const auto both = read_until_quiet(p, milliseconds(500));
   const auto first = both.find("HTTP/1.1 200");
