@@ -14,28 +14,14 @@
 
 #include "olivia/model/error.hpp"
 #include "test_support.hpp"
+#include "tiny_clip.hpp"
 
 namespace om = olivia::model;
 using om::Mat;
 
 namespace {
 
-om::ClipConfig tiny() {
-  om::ClipConfig c;
-  c.embed_dim = 8;
-  c.image_resolution = 8;
-  c.vision_patch_size = 4;
-  c.vision_width = 16;
-  c.vision_heads = 2;
-  c.vision_layers = 2;
-  c.context_length = 12;
-  c.pos_keep = 4;
-  c.vocab_size = 20;
-  c.text_width = 16;
-  c.text_heads = 2;
-  c.text_layers = 2;
-  return c;
-}
+om::ClipConfig tiny() { return olivia::test::tiny_clip_config(); }
 
 // n pairs of random images (N, 3, 8, 8) and distinct captions [sot a b eot].
 om::CaptionedImages pairs(int n, std::uint64_t seed) {
