@@ -16,6 +16,7 @@
 #include "olivia/sim/camera.hpp"
 #include "olivia/sim/harness.hpp"
 #include "olivia/sim/lidar.hpp"
+#include "olivia/sim/route.hpp"
 
 namespace olivia::cli {
 namespace {
@@ -31,12 +32,13 @@ class ModelPlanner : public sim::Planner {
     const sim::RgbImage img = sim::render_camera(sc);
     model::RgbImage rgb{img.width, img.height, img.rgb};
     const model::PointCloud cloud = sim::simulate_lidar(sc, {}, sim::lidar_seed(sc));
-    const sim::Vec2 g = sim::world_to_robot(sc.robot.pose, sc.goal);
+    // The goal pose as the data sets give it (sim/route.hpp): what the model was trained on.
+    const auto g = sim::goal_in_robot_frame(sc.robot.pose, sc.goal, world.info().route);
     model::PlanRequest req;
     req.image = &rgb;
     req.lidar = &cloud;
-    req.goal = {static_cast<float>(g.x()), static_cast<float>(g.y()),
-                static_cast<float>(std::atan2(g.y(), g.x()))};
+    req.goal = {static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2])};
+    req.goal_has_phi = true;
     req.v_now = sc.robot.v;
     req.omega_now = sc.robot.omega;
     req.shield = shield_;

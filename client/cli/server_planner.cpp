@@ -1,6 +1,6 @@
 // The "server" planner of the closed-loop harness: the world's robot driven through a
 // real oliviad, as a robot would drive it. At 5 Hz it renders its camera frame (PNG)
-// and LiDAR scan, sends them with the goal (no heading asked for) and its odometry to
+// and LiDAR scan, sends them with the goal pose (as the data sets give it) and its odometry to
 // POST /v1/plan over one keep-alive connection, and uses the answer:
 //   controller=follower  (default) the selected trajectory, tracked by the harness
 //                        follower (as the in-process "model" planner does);
@@ -16,6 +16,7 @@
 #include "olivia/sim/camera.hpp"
 #include "olivia/sim/harness.hpp"
 #include "olivia/sim/lidar.hpp"
+#include "olivia/sim/route.hpp"
 
 namespace olivia::cli {
 namespace {
@@ -32,8 +33,8 @@ class ServerPlanner : public sim::Planner {
     req.image = sim::encode_png(sim::render_camera(sc));
     const auto cloud = sim::simulate_lidar(sc, {}, sim::lidar_seed(sc));
     req.lidar.points.assign(cloud.begin(), cloud.end());
-    const sim::Vec2 g = sim::world_to_robot(sc.robot.pose, sc.goal);
-    req.goal = {g.x(), g.y(), 0.0, false};
+    const auto g = sim::goal_in_robot_frame(sc.robot.pose, sc.goal, world.info().route);
+    req.goal = {g[0], g[1], g[2], true};
     req.velocity = client::Velocity{sc.robot.v, sc.robot.omega};
     req.shield = shield_;
     req.robot_id = "olivia-eval";

@@ -79,4 +79,14 @@ Vec2 route_offset_point(const std::vector<Vec2>& route, double s, double d) {
   return route_point(route, s) + d * Vec2(-t.y(), t.x());
 }
 
+std::array<double, 3> goal_in_robot_frame(const Pose2& robot, const Vec2& goal, const std::vector<Vec2>& route) {
+  const Vec2 g = world_to_robot(robot, goal);
+  double heading = std::atan2(g.y(), g.x()) + robot.phi;
+  if (route.size() >= 2) {
+    const Vec2 d = route.back() - route[route.size() - 2];
+    if (d.norm() > 1e-9) heading = std::atan2(d.y(), d.x());
+  }
+  return {g.x(), g.y(), wrap_angle(heading - robot.phi)};
+}
+
 }  // namespace olivia::sim

@@ -3,6 +3,7 @@
 // lateral offset d positive to the left.
 #pragma once
 
+#include <array>
 #include <vector>
 
 #include "olivia/sim/scene.hpp"
@@ -25,6 +26,13 @@ Vec2 route_tangent(const std::vector<Vec2>& route, double s);
 RouteProjection project_on_route(const std::vector<Vec2>& route, const Vec2& p);
 // route_point(s) + d * left normal at s.
 Vec2 route_offset_point(const std::vector<Vec2>& route, double s, double d);
+
+// The goal as a planner is given it: (x, y) in the robot frame of `robot`, and the
+// heading the robot should arrive with, relative to its own: the direction of the
+// route's last segment (the bearing to the goal when the route has no length).
+// The data sets' "goal" and every planner adapter use this one definition, so that
+// the model sees in closed loop what it was trained on.
+std::array<double, 3> goal_in_robot_frame(const Pose2& robot, const Vec2& goal, const std::vector<Vec2>& route);
 
 // Wraps an angle to (-pi, pi].
 double wrap_angle(double a);
