@@ -26,6 +26,7 @@ constexpr const char* kUsage =
     "usage: olivia sim generate --out DIR [--scenario NAME[,NAME...]|all|paper4|train|held_out]\n"
     "                  [--split train|val|test|heldout|all] [--episodes N | --count SAMPLES]\n"
     "                  [--frames-per-episode K] [--seed S] [--image-size WxH] [--threads T] [--no-lidar]\n"
+    "                  [--driver PLANNER [--model DIR] [--controller follower|nc] [--expert-mix B]]\n"
     "       olivia sim render --scenario NAME --seed S --out FILE.png [--time SECONDS] [--image-size WxH]\n"
     "       olivia sim --out DIR --families a,b|all ...      (same as generate; --families = --scenario)\n"
     "       olivia sim --render FAMILY --seed S --png FILE.png (same as render)\n"
@@ -35,10 +36,14 @@ constexpr const char* kUsage =
     "DIR/images/*.png and DIR/lidar/*.pcd (binary PCD). --count SAMPLES sets N = ceil(SAMPLES / K).\n"
     "The families default to the split's: train/val/test use the training families, heldout the\n"
     "held-out ones, all every family. Progress goes to stderr. Output is identical for any --threads.\n"
+    "--driver (DAgger): PLANNER (e.g. model, with --model DIR) drives the robot in closed loop instead,\n"
+    "the expert taking a replan over with probability B (default 0); every kept frame is labelled with\n"
+    "the expert's plan from the state the driver reached.\n"
     "render draws the camera view beside a top-down view (people, motion, expert trajectory, LiDAR).";
 
 struct Args {
-  std::string out, png, scenario, split = "train";
+  std::string out, png, scenario, split = "train", driver, model, controller;
+  double expert_mix = 0;
   int episodes = -1, count = -1, frames = 8, threads = 0, width = 160, height = 120;
   std::uint64_t seed = 0;
   double time = 3.0;
@@ -81,6 +86,19 @@ Args parse(const std::vector<std::string>& argv) {
     else if (f == "--threads") a.threads = to_int(f, value());
     else if (f == "--seed") a.seed = static_cast<std::uint64_t>(to_int(f, value()));
     else if (f == "--time") a.time = std::stod(value());
+    else if (f == "--driver") a.driver = value();
+    else if (f == "--model") a.model = value();
+    else if (f == "--controller") a.controller = value();
+    else if (f == "--expert-mix") {
+      const std::string v = value();
+      try {
+        std::size_t used = 0;
+        a.expert_mix = std::stod(v, &used);
+        if (used != v.size()) throw std::invalid_argument(v);
+      } catch (const std::exception&) {
+        usage_error("--expert-mix needs a number in [0, 1], got '" + v + "'");
+      }
+    }
     else if (f == "--no-lidar") a.no_lidar = true;
     else if (f == "--image-size") {
       const std::string v = value();
@@ -127,7 +145,14 @@ int run_generate(const Args& a) {
   c.write_lidar = !a.no_lidar;
   c.camera.width = a.width;
   c.camera.height = a.height;
+  c.driver = a.driver;
+  if (!a.model.empty()) c.driver_options["model"] = a.model;
+  if (!a.controller.empty()) c.driver_options["controller"] = a.controller;
+  c.expert_mix = a.expert_mix;
+  if (a.driver.empty() && (!a.model.empty() || !a.controller.empty()))
+    usage_error("--model and --controller need --driver");
   c.validate();
+  if (!c.driver.empty()) sim::make_planner(c.driver, c.driver_options);  // a bad name or model fails now
 
   sim::DatasetProgress progress;
   progress.episodes_total = c.episodes;

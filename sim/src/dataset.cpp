@@ -13,6 +13,7 @@
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/sim/expert.hpp"
 #include "olivia/sim/rng.hpp"
+#include "olivia/sim/route.hpp"
 #include "olivia/sim/scenarios.hpp"
 #include "olivia/sim/world.hpp"
 
@@ -33,6 +34,20 @@ std::uint64_t split_offset(DatasetSplit s) {
     case DatasetSplit::kTest: return 2000000;
     default: return 0;
   }
+}
+
+// K frames evenly spread over an episode's candidates, numbered 0..K-1.
+std::vector<EpisodeFrame> keep_evenly(std::vector<EpisodeFrame> candidates, int frames_per_episode) {
+  std::vector<EpisodeFrame> out;
+  const int n = static_cast<int>(candidates.size());
+  const int k = std::min(frames_per_episode, n);
+  for (int i = 0; i < k; ++i) {
+    const int idx = static_cast<int>((i + 0.5) * n / k);
+    EpisodeFrame f = std::move(candidates[static_cast<std::size_t>(idx)]);
+    f.frame = i;
+    out.push_back(std::move(f));
+  }
+  return out;
 }
 
 void write_bytes(const std::filesystem::path& p, const std::string& bytes) {
@@ -178,6 +193,8 @@ void DatasetConfig::validate() const {
   if (!(plan_dt > 0.05 && plan_dt <= 2)) bad += " plan_dt (0.05..2 s)";
   for (const auto& f : families)
     if (!is_family(f)) bad += " families ('" + f + "' is not a family)";
+  if (!(expert_mix >= 0 && expert_mix <= 1)) bad += " expert_mix (0..1)";
+  if (driver.empty() && expert_mix != 0) bad += " expert_mix (needs a driver)";
   if (!bad.empty()) throw SimError(ErrorKind::kInvalidArgument, "dataset config: bad" + bad);
   camera.validate();
   lidar.validate();
@@ -203,14 +220,7 @@ std::vector<EpisodeFrame> rollout_episode(const std::string& family, std::uint64
     f.scene = world.scene();
     f.expert = plan.trajectory;
     f.action = plan.action;
-    const Vec2 g = world_to_robot(robot.pose, world.scene().goal);
-    const auto& route = world.info().route;
-    double goal_heading = std::atan2(g.y(), g.x()) + robot.pose.phi;
-    if (route.size() >= 2) {
-      const Vec2 d = route.back() - route[route.size() - 2];
-      if (d.norm() > 1e-9) goal_heading = std::atan2(d.y(), d.x());
-    }
-    f.goal = {g.x(), g.y(), wrap(goal_heading - robot.pose.phi)};
+    f.goal = goal_in_robot_frame(robot.pose, world.scene().goal, world.info().route);
     candidates.push_back(std::move(f));
     // The robot tracks the plan exactly, pose by pose, between world steps.
     for (int k = 1; k <= substeps; ++k) {
@@ -227,17 +237,65 @@ std::vector<EpisodeFrame> rollout_episode(const std::string& family, std::uint64
     prev = plan;
     have_prev = true;
   }
-  // K frames evenly spread over the episode.
-  std::vector<EpisodeFrame> out;
-  const int n = static_cast<int>(candidates.size());
-  const int k = std::min(frames_per_episode, n);
-  for (int i = 0; i < k; ++i) {
-    const int idx = static_cast<int>((i + 0.5) * n / k);
-    EpisodeFrame f = candidates[static_cast<std::size_t>(idx)];
-    f.frame = i;
-    out.push_back(std::move(f));
+  return keep_evenly(std::move(candidates), frames_per_episode);
+}
+
+// A planner that hands each replan to the expert with probability `mix`.
+class MixedDriver : public Planner {
+ public:
+  MixedDriver(Planner& learner, double mix, std::uint64_t seed)
+      : learner_(learner), expert_(make_planner("expert")), mix_(mix), rng_(seed) {}
+  std::string name() const override { return learner_.name(); }
+  double rate_hz() const override { return learner_.rate_hz(); }
+  void reset() override {
+    learner_.reset();
+    expert_->reset();
   }
-  return out;
+  PlannerOutput plan(const World& world) override {
+    // The expert plans every time (its hysteresis needs its own history); the draw
+    // decides whose plan drives.
+    if (mix_ <= 0) return learner_.plan(world);
+    PlannerOutput e = expert_->plan(world);
+    if (rng_.uniform() < mix_) return e;
+    return learner_.plan(world);
+  }
+
+ private:
+  Planner& learner_;
+  std::unique_ptr<Planner> expert_;
+  double mix_;
+  Rng rng_;
+};
+
+std::vector<EpisodeFrame> rollout_episode_driven(const std::string& family, std::uint64_t seed,
+                                                 int frames_per_episode, double plan_dt, Planner& driver,
+                                                 double expert_mix) {
+  MixedDriver mixed(driver, expert_mix, mix64(seed * 7919u + 13u) ^ fnv1a64(family));
+  ExpertConfig ecfg;
+  ecfg.dt = plan_dt;
+  std::vector<EpisodeFrame> candidates;
+  ExpertPlan prev;
+  bool have_prev = false;
+  long next_label = 1;  // label the state at every multiple of plan_dt (t = 0 excluded: no motion yet)
+  HarnessConfig hc;
+  hc.compare_with_expert = false;
+  hc.expert = ecfg;
+  run_episode(make_world(family, seed), mixed, hc, [&](const World& world, const PlannerOutput&) {
+    if (world.time() + 1e-6 < static_cast<double>(next_label) * plan_dt) return;
+    ++next_label;
+    const Robot& robot = world.scene().robot;
+    if ((world.scene().goal - Vec2(robot.pose.x, robot.pose.y)).norm() < world.info().goal_tolerance) return;
+    const ExpertPlan plan = expert_plan(world, ecfg, have_prev ? &prev : nullptr);
+    prev = plan;
+    have_prev = true;
+    EpisodeFrame f;
+    f.scene = world.scene();
+    f.expert = plan.trajectory;
+    f.action = plan.action;
+    f.goal = goal_in_robot_frame(robot.pose, world.scene().goal, world.info().route);
+    candidates.push_back(std::move(f));
+  });
+  return keep_evenly(std::move(candidates), frames_per_episode);
 }
 
 DatasetSummary generate_dataset(const DatasetConfig& config, DatasetProgress* progress) {
@@ -265,13 +323,17 @@ DatasetSummary generate_dataset(const DatasetConfig& config, DatasetProgress* pr
   std::optional<ErrorKind> error_kind;
 
   auto worker = [&] {
+    std::unique_ptr<Planner> driver;  // one per worker thread: planners keep per-episode state
     for (;;) {
       const int ep = next.fetch_add(1);
       if (ep >= config.episodes) return;
       try {
         const std::string& family = families[static_cast<std::size_t>(ep % nf)];
         const std::uint64_t seed = config.seed + static_cast<std::uint64_t>(ep / nf) + split_offset(config.split);
-        const auto frames = rollout_episode(family, seed, config.frames_per_episode, config.plan_dt);
+        if (!config.driver.empty() && !driver) driver = make_planner(config.driver, config.driver_options);
+        const auto frames = driver ? rollout_episode_driven(family, seed, config.frames_per_episode, config.plan_dt,
+                                                            *driver, config.expert_mix)
+                                   : rollout_episode(family, seed, config.frames_per_episode, config.plan_dt);
         auto& out = per_episode[static_cast<std::size_t>(ep)];
         for (const auto& f : frames) {
           Sample s;

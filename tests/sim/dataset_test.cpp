@@ -1,5 +1,6 @@
 // Tests for sim/src/dataset.cpp: a small data set is written, read back, has the
-// manifest keys of ARCHITECTURE.md, and is identical for any thread count.
+// manifest keys of ARCHITECTURE.md, and is identical for any thread count; DAgger
+// rollouts (another planner drives, the expert labels) and the goal definition.
 #include "olivia/sim/dataset.hpp"
 
 #include <gtest/gtest.h>
@@ -7,6 +8,8 @@
 #include <nlohmann/json.hpp>
 
 #include "olivia/model/lidar_io.hpp"
+#include "olivia/sim/route.hpp"
+#include "olivia/sim/scenarios.hpp"
 #include "test_support.hpp"
 
 namespace olivia::sim {
@@ -96,6 +99,73 @@ TEST(Dataset, SplitsUseDisjointSeeds) {
   for (const auto& x : sa)
     for (const auto& y : sb) EXPECT_NE(x.seed, y.seed);
   EXPECT_EQ(sb.front().split, "val");
+}
+
+TEST(Dataset, TheGoalHeadingIsTheRoutesLastDirection) {
+  const Pose2 robot{1, 1, 0.5};
+  // An L-shaped route ending northwards: the goal heading is +pi/2 in the world.
+  const std::vector<Vec2> route = {{0, 0}, {4, 0}, {4, 3}};
+  const auto g = goal_in_robot_frame(robot, route.back(), route);
+  const Vec2 local = world_to_robot(robot, route.back());
+  EXPECT_NEAR(g[0], local.x(), 1e-12);
+  EXPECT_NEAR(g[1], local.y(), 1e-12);
+  EXPECT_NEAR(g[2], 3.14159265358979 / 2 - 0.5, 1e-9);
+  // A route without length: the bearing to the goal.
+  const auto b = goal_in_robot_frame(robot, {4, 3}, {{4, 3}});
+  EXPECT_NEAR(b[2], std::atan2(local.y(), local.x()), 1e-9);
+}
+
+TEST(Dataset, DrivenRolloutsLabelTheStatesTheDriverVisits) {
+  const std::string family = "static_groups_dynamic_people";
+  const std::uint64_t seed = 3;
+  const auto route = make_world(family, seed).info().route;
+  auto straight = make_planner("straight");
+  const auto driven = rollout_episode_driven(family, seed, 1000, 0.4, *straight, 0.0);
+  const auto expert = rollout_episode(family, seed, 1000, 0.4);
+  ASSERT_GT(driven.size(), 3u);
+  double max_apart = 0;
+  for (std::size_t i = 0; i < driven.size(); ++i) {
+    const auto& f = driven[i];
+    // One frame every plan_dt, each labelled from the state reached.
+    EXPECT_NEAR(f.scene.time, 0.4 * static_cast<double>(i + 1), 1e-6);
+    EXPECT_EQ(f.frame, static_cast<int>(i));
+    EXPECT_DOUBLE_EQ(f.expert[0].x, 0.0);
+    EXPECT_DOUBLE_EQ(f.expert[0].y, 0.0);
+    const auto g = goal_in_robot_frame(f.scene.robot.pose, f.scene.goal, route);
+    for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(f.goal[static_cast<std::size_t>(k)], g[static_cast<std::size_t>(k)]);
+    for (const auto& e : expert)
+      if (std::abs(e.scene.time - f.scene.time) < 1e-6)
+        max_apart = std::max(max_apart, std::hypot(e.scene.robot.pose.x - f.scene.robot.pose.x,
+                                                   e.scene.robot.pose.y - f.scene.robot.pose.y));
+  }
+  // The straight driver goes where the expert does not.
+  EXPECT_GT(max_apart, 0.3);
+  // Deterministic, and a full expert mix drives like the expert planner, not like the driver.
+  const auto again = rollout_episode_driven(family, seed, 1000, 0.4, *straight, 0.0);
+  ASSERT_EQ(again.size(), driven.size());
+  for (std::size_t i = 0; i < driven.size(); ++i) EXPECT_DOUBLE_EQ(again[i].scene.robot.pose.x, driven[i].scene.robot.pose.x);
+  auto expert_planner = make_planner("expert");
+  const auto by_expert = rollout_episode_driven(family, seed, 1000, 0.4, *expert_planner, 0.0);
+  const auto mixed = rollout_episode_driven(family, seed, 1000, 0.4, *straight, 1.0);
+  ASSERT_EQ(mixed.size(), by_expert.size());
+  for (std::size_t i = 0; i < mixed.size(); ++i) EXPECT_DOUBLE_EQ(mixed[i].scene.robot.pose.y, by_expert[i].scene.robot.pose.y);
+}
+
+TEST(Dataset, DriverSettingsAreChecked) {
+  test::TempDir dir;
+  auto c = small(dir.path(), 2);
+  c.expert_mix = 0.5;
+  EXPECT_THROW(c.validate(), SimError);  // a mix needs a driver
+  c.driver = "straight";
+  c.expert_mix = 1.5;
+  EXPECT_THROW(c.validate(), SimError);
+  c.expert_mix = 0.25;
+  c.frames_per_episode = 3;
+  const auto summary = generate_dataset(c);
+  EXPECT_EQ(summary.samples, 4 * 3);
+  c.out = dir / "other";
+  c.driver = "no_such_planner";
+  EXPECT_THROW(generate_dataset(c), SimError);
 }
 
 }  // namespace

@@ -16,7 +16,11 @@
 //
 // Generation rolls out episodes with the expert driving the robot (the robot
 // tracks the expert's plan exactly, replanning every dt) and keeps K frames per
-// episode, evenly spread over it. Episode i of a run is family i mod F with seed
+// episode, evenly spread over it. With a driver (DAgger, Ross et al. 2011) another
+// planner drives instead, through the closed-loop harness (follower, limits, people
+// reacting), optionally mixed with the expert per replan; every kept frame is still
+// labelled with the expert's plan from the state the driver reached, so the data
+// covers the states the driver visits and what the expert would do there. Episode i of a run is family i mod F with seed
 // (seed + i / F + split offset: train 0, val 1,000,000, test 2,000,000), so the
 // splits never share a world. Episodes run on worker threads; every file name and
 // the manifest order depend only on the episode and frame index, so the output
@@ -35,6 +39,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "olivia/sim/camera.hpp"
+#include "olivia/sim/harness.hpp"
 #include "olivia/sim/lidar.hpp"
 #include "olivia/sim/scene.hpp"
 #include "olivia/sim/teacher.hpp"
@@ -82,6 +87,11 @@ struct DatasetConfig {
   bool write_lidar = true;             // false: images and captions only (D_SC)
   int threads = 0;                     // 0: std::thread::hardware_concurrency()
   double plan_dt = 0.4;                // s between expert plans (the trajectories' dt)
+  // DAgger: the planner that drives (a make_planner name; empty: the expert, exactly),
+  // its options, and the probability that the expert drives a given replan instead.
+  std::string driver;
+  PlannerOptions driver_options;
+  double expert_mix = 0.0;
   void validate() const;               // throws SimError(kInvalidArgument)
 };
 
@@ -111,5 +121,12 @@ struct EpisodeFrame {
 };
 std::vector<EpisodeFrame> rollout_episode(const std::string& family, std::uint64_t seed,
                                           int frames_per_episode, double plan_dt = 0.4);
+// The same with `driver` driving through the harness (reset first), the expert
+// taking over a replan with probability expert_mix (seeded by family and seed), every
+// frame labelled by the expert at the state reached. Stops at the goal, at a
+// collision or at the time limit.
+std::vector<EpisodeFrame> rollout_episode_driven(const std::string& family, std::uint64_t seed,
+                                                 int frames_per_episode, double plan_dt, Planner& driver,
+                                                 double expert_mix);
 
 }  // namespace olivia::sim
