@@ -24,7 +24,7 @@ namespace fs = std::filesystem;
 struct TrainArgs {
   std::string data, out, preset = "lite", stage = "all", init;
   unsigned long long seed = 0;
-  bool resume = false, keep_checkpoints = false;
+  bool resume = false, keep_checkpoints = false, warm_tpn = false;
   int threads = 2;
   std::size_t max_samples = 0;
   int bank_size = 64;
@@ -58,6 +58,8 @@ TrainArgs parse(const std::vector<std::string>& args) {
     else if (k == "--seed") a.seed = std::stoull(v());
     else if (k == "--resume") a.resume = true;
     else if (k == "--keep-checkpoints") a.keep_checkpoints = true;
+    else if (k == "--warm-tpn") a.warm_tpn = true;
+    else if (k == "--clearance-weight") a.tpn.clearance_weight = std::stof(v());
     else if (k == "--threads") a.threads = std::stoi(v());
     else if (k == "--max-samples") a.max_samples = std::stoull(v());
     else if (k == "--bank-size") a.bank_size = std::stoi(v());
@@ -83,6 +85,8 @@ TrainArgs parse(const std::vector<std::string>& args) {
     throw Error(ErrorKind::kInvalidArgument, "--stage sc_clip|tpn|tsm|all");
   if (a.stage != "all" && a.stage != "sc_clip" && a.init.empty())
     throw Error(ErrorKind::kInvalidArgument, "--stage " + a.stage + " needs --init MODEL_DIR (the earlier stages)");
+  if (a.warm_tpn && a.init.empty())
+    throw Error(ErrorKind::kInvalidArgument, "--warm-tpn needs --init MODEL_DIR (the TPN to start from)");
   return a;
 }
 
@@ -170,7 +174,8 @@ int run_train(const std::vector<std::string>& argv) {
   const model::Mat image_emb = embed_all_images(*clip, data);
   model::Rng rng(a.seed + 17);
   model::Tpn tpn(pc.tpn);
-  if (parent && a.stage == "tsm") tpn = parent->tpn();
+  // --warm-tpn (DAgger rounds): continue from --init's TPN on the aggregated data.
+  if (parent && (a.stage == "tsm" || a.warm_tpn)) tpn = parent->tpn();
   else tpn.init(rng);
   if (a.stage == "all" || a.stage == "tpn") {
     metrics["tpn"] = train_tpn(tpn, image_emb, data, a.mask.tpn(), a.tpn, ctx);
@@ -230,9 +235,11 @@ OLIVIA_CLI_COMMAND(
     "             [--epochs-tsm N] [--minutes-sc-clip M] [--minutes-tpn M] [--minutes-tsm M]\n"
     "             [--zero image|lidar|text|goal] [--threads T] [--max-samples N] [--bank-size N]\n"
     "             [--max-tokens N (truncate captions in training; default 248)]\n"
-    "             [--resume] [--keep-checkpoints]\n"
+    "             [--resume] [--keep-checkpoints] [--warm-tpn] [--clearance-weight W]\n"
     "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
-    "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages. Checkpoints per\n"
+    "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages; --warm-tpn\n"
+    "also starts the TPN from --init's (a DAgger round continues training on aggregated data);\n"
+    "--clearance-weight W adds the clearance loss (every mode away from LiDAR obstacles) to WTA. Checkpoints per\n"
     "epoch in MODEL_DIR/checkpoints/ with the AdamW moments (--resume continues where it stopped). --zero trains\n"
     "an ablation with that input zeroed (recorded in config.json and used at inference).",
     run_train);

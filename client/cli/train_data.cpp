@@ -77,6 +77,7 @@ TrainData load_train_data(const std::filesystem::path& dir, int image_size,
         s.image = model::preprocess_image(reinterpret_cast<const std::uint8_t*>(img.data()), img.size(), pc);
         const model::PointCloud cloud = model::read_lidar_file(dir / r.at("lidar").get<std::string>());
         s.bev = model::voxelize_bev({&cloud}, tpn);
+        s.obstacles = model::obstacle_points(cloud);
         const auto& g = r.at("goal");
         s.goal = {g.at(0).get<float>(), g.at(1).get<float>(), g.size() > 2 ? g.at(2).get<float>() : 0.0f};
         for (const auto& p : r.at("expert"))

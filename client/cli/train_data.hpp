@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "olivia/model/clearance.hpp"
 #include "olivia/model/tensor.hpp"
 #include "olivia/model/tpn.hpp"
 
@@ -21,6 +22,7 @@ struct TrainSample {
   model::Mat bev;                 // (G*G, 4)
   std::array<float, 3> goal{};    // robot frame
   std::vector<float> expert;      // 3 * 11
+  model::ObstaclePoints obstacles;  // the LiDAR's obstacle points, for the clearance loss
   int k_star = -1;
 };
 

@@ -235,6 +235,11 @@ TpnBatch tpn_batch(const TrainData& d, const Mat& emb, const std::vector<int>& i
   return t;
 }
 std::vector<int> all_of(const std::vector<int>& v) { return v; }
+std::vector<const model::ObstaclePoints*> obstacles_of(const TrainData& d, const std::vector<int>& idx) {
+  std::vector<const model::ObstaclePoints*> out;
+  for (int i : idx) out.push_back(&d.samples[static_cast<std::size_t>(i)].obstacles);
+  return out;
+}
 }  // namespace
 
 nlohmann::json train_tpn(model::Tpn& tpn, const Mat& emb, const TrainData& d, const model::TpnInputMask& mask,
@@ -246,13 +251,21 @@ nlohmann::json train_tpn(model::Tpn& tpn, const Mat& emb, const TrainData& d, co
     const TpnBatch b = tpn_batch(d, emb, idx, c);
     model::Tpn::Cache cache;
     const auto out = tpn.forward(b.img, b.bev, b.goal, static_cast<int>(idx.size()), mask, &cache);
-    const auto w = model::wta_loss(out.trajectories, b.expert);
+    auto w = model::wta_loss(out.trajectories, b.expert);
+    double loss = w.loss;
+    if (o.clearance_weight > 0) {
+      model::ClearanceConfig cc;
+      cc.weight = o.clearance_weight;
+      const auto cl = model::clearance_loss(out.trajectories, obstacles_of(d, idx), cc);
+      for (std::size_t k = 0; k < w.dtraj.size(); ++k) w.dtraj[k] += cl.dtraj[k];
+      loss += cl.loss;
+    }
     tpn.backward(w.dtraj, cache);
-    return w.loss;
+    return loss;
   };
-  double last_ade = 0;
+  double last_ade = 0, last_violations = 0;
   auto validate = [&]() {
-    double sum = 0, ade = 0;
+    double sum = 0, ade = 0, violations = 0;
     for (std::size_t lo = 0; lo < d.val.size(); lo += 64) {
       const std::vector<int> idx(d.val.begin() + static_cast<std::ptrdiff_t>(lo),
                                  d.val.begin() + static_cast<std::ptrdiff_t>(std::min(d.val.size(), lo + 64)));
@@ -260,17 +273,21 @@ nlohmann::json train_tpn(model::Tpn& tpn, const Mat& emb, const TrainData& d, co
       const auto out = tpn.forward(b.img, b.bev, b.goal, static_cast<int>(idx.size()), mask, nullptr);
       const auto w = model::wta_loss(out.trajectories, b.expert);
       sum += w.loss * static_cast<double>(idx.size());
+      violations += model::clearance_loss(out.trajectories, obstacles_of(d, idx)).violations;
       for (std::size_t i = 0; i < idx.size(); ++i)
         ade += model::mean_xy_distance(out.trajectories[w.winners[i]].row(static_cast<Eigen::Index>(i)).data(),
                                        b.expert.row(static_cast<Eigen::Index>(i)).data(), c.poses());
     }
     const double n = std::max<double>(1, static_cast<double>(d.val.size()));
     last_ade = ade / n;
+    last_violations = violations / (n * c.k * (c.poses() - 1));
     return sum / n;
   };
   nlohmann::json st = run_stage("tpn", ps, all_of(d.train), o, ctx, gradient_update(ps, step), validate);
   validate();
   st["val_min_ade_m"] = last_ade;
+  // Poses of all K modes within the clearance radius of a LiDAR obstacle point.
+  st["val_clearance_violation_rate"] = last_violations;
   return st;
 }
 

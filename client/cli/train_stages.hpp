@@ -23,6 +23,7 @@ struct StageOptions {
   int patience = 5;
   double minutes = 0;  // stop after the epoch that passes this wall time (0: no limit)
   float warmup_fraction = 0.05f;
+  float clearance_weight = 0;  // TPN only: the clearance loss beside WTA (model/clearance.hpp); 0 = off
 };
 
 struct StageContext {
