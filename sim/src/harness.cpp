@@ -138,6 +138,9 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
   PsvAccumulator psv25{0.25}, psv50{0.5};
   std::vector<Vec2> path;
   path.emplace_back(world.scene().robot.pose.x, world.scene().robot.pose.y);
+  TimedPath timed;  // the same with times, for the replay families' ADE/FDE
+  timed.time.push_back(0.0);
+  timed.pos.push_back(path.back());
   PlannerOutput plan;
   Pose2 plan_origin = world.scene().robot.pose;
   double plan_time = 0, next_plan = 0;
@@ -174,8 +177,13 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
     t += dt;
     const Robot& now = world.scene().robot;
     path.emplace_back(now.pose.x, now.pose.y);
+    timed.time.push_back(t);
+    timed.pos.push_back(path.back());
     double gap = std::numeric_limits<double>::infinity();
-    for (const auto& p : world.scene().people) gap = std::min(gap, robot_person_gap(now, p));
+    const auto& people = world.scene().people;
+    for (std::size_t i = 0; i < people.size(); ++i) {
+      if (world.present(i)) gap = std::min(gap, robot_person_gap(now, people[i]));
+    }
     m.min_gap = std::min(m.min_gap, gap);
     psv25.add(gap, dt);
     psv50.add(gap, dt);
@@ -199,6 +207,12 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
   if (m.plans > 0) {
     m.mse = sum_mse / m.plans;
     m.hausdorff = sum_haus / m.plans;
+  }
+  if (!world.info().reference.empty()) {
+    const DisplacementError e = reference_error(timed, world.info().reference);
+    m.has_reference = true;
+    m.ade = e.ade;
+    m.fde = e.fde;
   }
   return m;
 }

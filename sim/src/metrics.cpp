@@ -53,6 +53,47 @@ double rms_jerk(const std::vector<Vec2>& points, double dt) {
   return std::sqrt(sum / static_cast<double>(points.size() - 3));
 }
 
+DisplacementError displacement_error(const std::vector<Vec2>& path,
+                                     const std::vector<Vec2>& reference) {
+  if (path.size() != reference.size())
+    throw SimError(ErrorKind::kInvalidArgument, "displacement_error: the paths differ in length");
+  DisplacementError e;
+  if (path.empty()) return e;
+  for (std::size_t k = 0; k < path.size(); ++k) e.ade += (path[k] - reference[k]).norm();
+  e.ade /= static_cast<double>(path.size());
+  e.fde = (path.back() - reference.back()).norm();
+  return e;
+}
+
+DisplacementError reference_error(const TimedPath& path, const TimedPath& reference) {
+  std::vector<Vec2> at, ref;
+  for (std::size_t k = 1; k < reference.time.size(); ++k) {
+    at.push_back(path_position(path, reference.time[k]));
+    ref.push_back(reference.pos[k]);
+  }
+  return displacement_error(at, ref);
+}
+
+std::vector<Vec2> straight_line_positions(const Vec2& from, const Vec2& to, double speed,
+                                          const std::vector<double>& times) {
+  std::vector<Vec2> out;
+  const double dist = (to - from).norm();
+  for (double t : times) {
+    const double s = times.empty() ? 0.0 : std::max(0.0, speed * (t - times.front()));
+    out.push_back(dist < 1e-12 || s >= dist ? to : Vec2(from + (s / dist) * (to - from)));
+  }
+  return out;
+}
+
+DisplacementError straight_line_error(const TimedPath& reference, double speed) {
+  if (reference.empty()) return {};
+  TimedPath line;
+  line.time = reference.time;
+  line.pos =
+      straight_line_positions(reference.pos.front(), reference.pos.back(), speed, reference.time);
+  return reference_error(line, reference);
+}
+
 MeanStd mean_std(const std::vector<double>& values) {
   MeanStd out;
   if (values.empty()) return out;

@@ -5,6 +5,7 @@
 #include <functional>
 #include <map>
 
+#include "olivia/sim/replay.hpp"
 #include "scenario_builder.hpp"
 
 namespace olivia::sim {
@@ -319,35 +320,60 @@ World Builder::finish(std::vector<Vec2> route, double time_limit) {
 namespace {
 
 using BuildFn = World (*)(detail::Builder&);
+// Where a family belongs: a split (training or held out), or the replays of real
+// people, which are in no split.
+enum class Category { kTraining, kHeldOut, kReplay };
 struct FamilyEntry {
   std::string name;
   BuildFn build;
-  bool held_out;
+  Category category;
 };
 
+World build_replay_test(detail::Builder& b) {
+  return make_replay_world(load_replay_recordings(), ReplayPart::kTest, b.scene().seed);
+}
+World build_replay_train(detail::Builder& b) {
+  return make_replay_world(load_replay_recordings(), ReplayPart::kTrain, b.scene().seed);
+}
+
 const std::vector<FamilyEntry>& family_table() {
+  using C = Category;
   static const std::vector<FamilyEntry> t = {
-      {"narrow_hallway", detail::build_narrow_hallway, false},
-      {"blind_corner", detail::build_blind_corner, false},
-      {"static_groups_dynamic_people", detail::build_static_groups, false},
-      {"dynamic_groups_dynamic_people", detail::build_dynamic_groups, false},
-      {"doorway", detail::build_doorway, false},
-      {"crossing_flow", detail::build_crossing_flow, false},
-      {"against_traffic", detail::build_against_traffic, false},
-      {"overtaking", detail::build_overtaking, false},
-      {"wet_floor_hallway", detail::build_wet_floor_hallway, false},
-      {"queue", detail::build_queue, true},
-      {"yield_to_vulnerable", detail::build_yield_to_vulnerable, true},
+      {"narrow_hallway", detail::build_narrow_hallway, C::kTraining},
+      {"blind_corner", detail::build_blind_corner, C::kTraining},
+      {"static_groups_dynamic_people", detail::build_static_groups, C::kTraining},
+      {"dynamic_groups_dynamic_people", detail::build_dynamic_groups, C::kTraining},
+      {"doorway", detail::build_doorway, C::kTraining},
+      {"crossing_flow", detail::build_crossing_flow, C::kTraining},
+      {"against_traffic", detail::build_against_traffic, C::kTraining},
+      {"overtaking", detail::build_overtaking, C::kTraining},
+      {"wet_floor_hallway", detail::build_wet_floor_hallway, C::kTraining},
+      {"queue", detail::build_queue, C::kHeldOut},
+      {"yield_to_vulnerable", detail::build_yield_to_vulnerable, C::kHeldOut},
+      {"replay", build_replay_test, C::kReplay},
+      {"replay_train", build_replay_train, C::kReplay},
   };
   return t;
+}
+
+const FamilyEntry* find_family(std::string_view family) {
+  for (const auto& e : family_table())
+    if (e.name == family) return &e;
+  return nullptr;
 }
 
 }  // namespace
 
 const std::vector<std::string>& scenario_families() {
+  static const std::vector<std::string> names = families_in_split(FamilySplit::kAll);
+  return names;
+}
+
+const std::vector<std::string>& replay_families() {
   static const std::vector<std::string> names = [] {
     std::vector<std::string> n;
-    for (const auto& e : family_table()) n.push_back(e.name);
+    for (const auto& e : family_table())
+      if (e.category == Category::kReplay) n.push_back(e.name);
     return n;
   }();
   return names;
@@ -363,32 +389,33 @@ const std::vector<std::string>& paper_families() {
 std::vector<std::string> families_in_split(FamilySplit split) {
   std::vector<std::string> out;
   for (const auto& e : family_table()) {
-    if (split == FamilySplit::kAll || (split == FamilySplit::kHeldOut) == e.held_out)
+    if (e.category == Category::kReplay) continue;
+    const bool held_out = e.category == Category::kHeldOut;
+    if (split == FamilySplit::kAll || (split == FamilySplit::kHeldOut) == held_out)
       out.push_back(e.name);
   }
   return out;
 }
 
 bool is_held_out(std::string_view family) {
-  for (const auto& e : family_table())
-    if (e.name == family) return e.held_out;
-  return false;
+  const FamilyEntry* e = find_family(family);
+  return e && e->category == Category::kHeldOut;
 }
 
-bool is_family(std::string_view family) {
-  for (const auto& e : family_table())
-    if (e.name == family) return true;
-  return false;
+bool is_replay(std::string_view family) {
+  const FamilyEntry* e = find_family(family);
+  return e && e->category == Category::kReplay;
 }
+
+bool is_family(std::string_view family) { return find_family(family) != nullptr; }
 
 World make_world(std::string_view family, std::uint64_t seed) {
-  for (const auto& e : family_table()) {
-    if (e.name != family) continue;
+  if (const FamilyEntry* e = find_family(family)) {
     detail::Builder b(family, seed);
-    return e.build(b);
+    return e->build(b);
   }
   std::string known;
-  for (const auto& n : scenario_families()) known += (known.empty() ? "" : ", ") + n;
+  for (const auto& e : family_table()) known += (known.empty() ? "" : ", ") + e.name;
   throw SimError(ErrorKind::kInvalidArgument,
                  "unknown scenario family '" + std::string(family) + "' (known: " + known + ")");
 }

@@ -14,8 +14,40 @@ constexpr double kArrive = 0.35;        // m, a waypoint counts as reached
 constexpr double kArriveFinal = 0.12;   // m, the last waypoint (people stop there)
 constexpr double kTurnRate = 5.0;       // rad/s a body turns towards its motion
 constexpr double kWallRange = 2.0;      // m, walls farther away exert nothing
+constexpr double kWalking = 0.15;       // m/s, slower counts as standing
+constexpr double kTimeSlack = 1e-6;     // s, summed dt steps land this close to a sample
+
+// Index i of the segment [time[i], time[i+1]] holding t (clamped to the ends).
+std::size_t segment_of(const TimedPath& path, double t) {
+  const auto& ts = path.time;
+  if (ts.size() < 2) return 0;
+  const auto it = std::upper_bound(ts.begin(), ts.end(), t);
+  const std::size_t i = it == ts.begin() ? 0 : static_cast<std::size_t>(it - ts.begin()) - 1;
+  return std::min(i, ts.size() - 2);
+}
 
 }  // namespace
+
+Vec2 path_position(const TimedPath& path, double t) {
+  if (path.empty()) return Vec2::Zero();
+  if (t <= path.time.front()) return path.pos.front();
+  if (t >= path.time.back()) return path.pos.back();
+  const std::size_t i = segment_of(path, t);
+  const double span = path.time[i + 1] - path.time[i];
+  const double f = span > 0 ? (t - path.time[i]) / span : 0.0;
+  return path.pos[i] + f * (path.pos[i + 1] - path.pos[i]);
+}
+
+Vec2 path_velocity(const TimedPath& path, double t) {
+  if (path.time.size() < 2) return Vec2::Zero();
+  const std::size_t i = segment_of(path, t);
+  const double span = path.time[i + 1] - path.time[i];
+  return span > 0 ? Vec2((path.pos[i + 1] - path.pos[i]) / span) : Vec2(Vec2::Zero());
+}
+
+bool path_covers(const TimedPath& path, double t) {
+  return !path.empty() && t >= path.time.front() - kTimeSlack && t <= path.time.back() + kTimeSlack;
+}
 
 World::World(Scene scene, std::vector<PersonIntent> intents, ScenarioInfo info, WorldConfig config)
     : scene_(std::move(scene)),
@@ -25,7 +57,16 @@ World::World(Scene scene, std::vector<PersonIntent> intents, ScenarioInfo info, 
   if (intents_.size() != scene_.people.size())
     throw SimError(ErrorKind::kInvalidArgument, "World: one PersonIntent per person is required");
   if (!(config_.dt > 0)) throw SimError(ErrorKind::kInvalidArgument, "World: dt must be > 0");
-  for (auto& in : intents_) in.wait.resize(in.waypoints.size(), 0.0);
+  for (auto& in : intents_) {
+    in.wait.resize(in.waypoints.size(), 0.0);
+    if (in.script.pos.size() != in.script.time.size())
+      throw SimError(ErrorKind::kInvalidArgument, "World: a script needs one position per time");
+    for (std::size_t k = 1; k < in.script.time.size(); ++k) {
+      if (!(in.script.time[k] > in.script.time[k - 1]))
+        throw SimError(ErrorKind::kInvalidArgument, "World: a script's times must increase");
+    }
+  }
+  place_scripted(scene_.time);
   refresh_obstacles();
   update_groups();
 }
@@ -48,7 +89,7 @@ void World::step() {
   for (std::size_t i = 0; i < n; ++i) {
     Person& me = people[i];
     PersonIntent& in = intents_[i];
-    if (in.stationary) continue;
+    if (in.stationary || in.scripted()) continue;
     // Goal-driving force towards the current waypoint.
     Vec2 desired = Vec2::Zero();
     if (in.wait_left > 0) {
@@ -127,6 +168,7 @@ void World::step() {
   for (std::size_t i = 0; i < n; ++i) {
     Person& me = people[i];
     const PersonIntent& in = intents_[i];
+    if (in.scripted()) continue;  // placed below
     if (in.stationary) {
       me.vel = Vec2::Zero();
       me.walking = false;
@@ -153,16 +195,43 @@ void World::step() {
     }
     me.pos = next;
     const double speed = me.vel.norm();
-    me.walking = speed > 0.15;
-    if (speed > 0.15) {
+    me.walking = speed > kWalking;
+    if (speed > kWalking) {
       const double target = std::atan2(me.vel.y(), me.vel.x());
       const double diff = wrap_angle(target - me.heading);
       const double maxd = kTurnRate * dt;
       me.heading = wrap_angle(me.heading + std::clamp(diff, -maxd, maxd));
     }
   }
+  place_scripted(scene_.time + dt);
   update_groups();
   scene_.time += dt;
+}
+
+bool World::present(std::size_t person) const {
+  const PersonIntent& in = intents_.at(person);
+  return !in.scripted() || path_covers(in.script, scene_.time);
+}
+
+// Replayed people do not react to anything: position from the track, velocity from
+// the segment, heading along the velocity (kept while standing still).
+void World::place_scripted(double t) {
+  for (std::size_t i = 0; i < intents_.size(); ++i) {
+    const PersonIntent& in = intents_[i];
+    if (!in.scripted()) continue;
+    Person& me = scene_.people[i];
+    if (!path_covers(in.script, t)) {
+      me.pos = in.absent_at;
+      me.vel = Vec2::Zero();
+      me.walking = false;
+      continue;
+    }
+    me.pos = path_position(in.script, t);
+    me.vel = path_velocity(in.script, t);
+    const double speed = me.vel.norm();
+    me.walking = speed > kWalking;
+    if (me.walking) me.heading = std::atan2(me.vel.y(), me.vel.x());
+  }
 }
 
 void World::update_groups() {

@@ -1,7 +1,9 @@
 // The closed-loop harness: a planner re-plans at its own rate, a unicycle/PID
 // follower tracks its trajectory within the robot's limits, the world steps, and
 // the metrics are recorded (open-loop MSE/Hausdorff against the expert's plan at
-// the same state, closed-loop PSV, success, ...).
+// the same state, closed-loop PSV, success, ...). Replayed people outside their
+// recording (World::present) count for neither collisions nor PSV; a world with a
+// reference path (the replay families) also gets ADE/FDE against it.
 #pragma once
 
 #include <functional>

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "olivia/sim/scene.hpp"
+#include "olivia/sim/world.hpp"
 
 namespace olivia::sim {
 
@@ -19,6 +20,27 @@ double hausdorff(const std::vector<Vec2>& a, const std::vector<Vec2>& b);
 double path_length(const std::vector<Vec2>& points);
 // RMS jerk (m/s^3) of a path sampled every dt: third differences of position.
 double rms_jerk(const std::vector<Vec2>& points, double dt);
+
+// Displacement errors (m) of a path against a reference, the trajectory-prediction
+// measures: ADE, the mean distance between positions at the same instants, and FDE,
+// the distance at the last one.
+struct DisplacementError {
+  double ade = 0, fde = 0;
+};
+// Point k of `path` against point k of `reference` (same length; empty gives 0).
+DisplacementError displacement_error(const std::vector<Vec2>& path,
+                                     const std::vector<Vec2>& reference);
+// `path` against a recorded reference (ScenarioInfo::reference) at the reference's
+// sample times after its first (the start is shared by construction), `path` held
+// at its last position once it ends (an episode that finished early).
+DisplacementError reference_error(const TimedPath& path, const TimedPath& reference);
+// A point that leaves `from` at times.front() towards `to` at `speed` (m/s) and stops
+// there: its position at each of `times` (s).
+std::vector<Vec2> straight_line_positions(const Vec2& from, const Vec2& to, double speed,
+                                          const std::vector<double>& times);
+// The reference row "straight line at `speed`": such a point from the reference's
+// first position to its last, scored like reference_error.
+DisplacementError straight_line_error(const TimedPath& reference, double speed = 1.2);
 
 // Personal space violation: seconds with the robot's edge within threshold of a
 // person's edge. Call add() once per closed-loop step.
@@ -48,6 +70,11 @@ struct EpisodeMetrics {
   double mse = 0;               // m^2, mean per-replan open-loop MSE vs the expert
   double hausdorff = 0;         // m, mean per-replan open-loop Hausdorff vs the expert
   int plans = 0;                // number of replans compared
+  // Replay families only (ScenarioInfo::reference): the robot's path against the
+  // real walker's (reference_error).
+  bool has_reference = false;
+  double ade = 0;               // m
+  double fde = 0;               // m
 };
 
 // Mean and (population) standard deviation of one metric over episodes.

@@ -20,15 +20,21 @@ namespace olivia::sim {
 enum class FamilySplit {
   kTraining,  // used to make the training data sets
   kHeldOut,   // kept out of training: new social scenarios for the lifelong learner
-  kAll,
+  kAll,       // both of the above (every synthetic family)
 };
 
-// Every family name, in a fixed order: the paper's four first.
+// Every synthetic family name, in a fixed order: the paper's four first. The replay
+// families are not among them (nor in any split): see replay_families().
 const std::vector<std::string>& scenario_families();
+// The families of real, replayed pedestrians (replay.hpp): "replay" (the recordings'
+// test part) and "replay_train" (their training part). They belong to no FamilySplit,
+// so data generation and the split tables never draw them; name them explicitly.
+const std::vector<std::string>& replay_families();
+bool is_replay(std::string_view family);
 // The paper's four (narrow_hallway, blind_corner, static_groups_dynamic_people,
 // dynamic_groups_dynamic_people).
 const std::vector<std::string>& paper_families();
-// Families in one split (queue and yield_to_vulnerable are held out).
+// Synthetic families in one split (queue and yield_to_vulnerable are held out).
 std::vector<std::string> families_in_split(FamilySplit split);
 bool is_held_out(std::string_view family);
 bool is_family(std::string_view family);
@@ -37,8 +43,9 @@ bool is_family(std::string_view family);
 // unknown family.
 World make_world(std::string_view family, std::uint64_t seed);
 
-// Expands a scenario argument: a family name, "paper4", "all", "train" or
-// "held_out". Throws SimError(kInvalidArgument) otherwise.
+// Expands a scenario argument: a family name (a replay family too) or a comma list of
+// them, "paper4", "all" (the synthetic families), "train" or "held_out". Throws
+// SimError(kInvalidArgument) otherwise.
 std::vector<std::string> expand_families(std::string_view spec);
 
 }  // namespace olivia::sim

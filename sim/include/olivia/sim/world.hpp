@@ -6,6 +6,12 @@
 // (harness.hpp follows a planner; set_robot places it directly). People treat the
 // robot as one more agent and avoid it. A World is a value: copy it to roll the
 // future forward (the expert does).
+//
+// A person may instead be replayed (PersonIntent::script, the `replay` families,
+// replay.hpp): their position follows a recorded track whatever the forces, the
+// robot included, and before the track's first sample and after its last they are
+// absent: parked at PersonIntent::absent_at, far beyond every sensor, and left out
+// of the harness's collision and PSV checks (World::present).
 #pragma once
 
 #include <cstddef>
@@ -17,6 +23,21 @@
 
 namespace olivia::sim {
 
+// A recorded path: positions (world frame) at strictly increasing times (s since
+// the episode began).
+struct TimedPath {
+  std::vector<double> time;
+  std::vector<Vec2> pos;  // one per time
+  bool empty() const { return time.empty(); }
+};
+// The position at time t, linear between samples, held at the ends outside them.
+Vec2 path_position(const TimedPath& path, double t);
+// The velocity at time t: that of the segment holding t (the last one at and after
+// the last sample, the first before the first); zero for fewer than two samples.
+Vec2 path_velocity(const TimedPath& path, double t);
+// True when t lies within [first, last sample] (1e-6 s of slack for summed steps).
+bool path_covers(const TimedPath& path, double t);
+
 // Where a person is going: waypoints in order, waiting `wait[i]` seconds at waypoint i.
 struct PersonIntent {
   std::vector<Vec2> waypoints;
@@ -27,6 +48,11 @@ struct PersonIntent {
   double relaxation = 0.5;      // s, tau of the goal-driving force
   bool loop = false;            // restart the waypoint list when done
   bool stationary = false;      // a member of a static group: never moves
+  // Replayed: non-empty overrides everything above; the person is at
+  // path_position(script, time) while path_covers it, else absent at `absent_at`.
+  TimedPath script;
+  Vec2 absent_at{0, 0};
+  bool scripted() const { return !script.empty(); }
 };
 
 // A queue: members stand in slots from `head` back along -`dir`; every
@@ -50,6 +76,10 @@ struct ScenarioInfo {
   double corridor_half_width = 0;      // > 0 for corridor-like families (keep right)
   double time_limit = 40;              // s, an episode times out after this
   double goal_tolerance = 0.4;         // m
+  // Replay families: the real path of the walker the robot replaces (its samples,
+  // 0.4 s apart, from t = 0), the reference for ADE/FDE (harness.hpp). Empty otherwise.
+  TimedPath reference;
+  std::string reference_name;          // "<recording> person <id>", for reports
 };
 
 struct WorldConfig {
@@ -78,6 +108,8 @@ class World {
   void refresh_obstacles();
 
   void set_robot(const Robot& robot) { scene_.robot = robot; }
+  // False for a replayed person outside their recording (absent, parked far away).
+  bool present(std::size_t person) const;
   // Advance people by one dt (the robot stays where it is).
   void step();
   // Advance n steps.
@@ -86,6 +118,8 @@ class World {
  private:
   void update_groups();
   void update_queues();
+  // Puts every replayed person where their script says at time t.
+  void place_scripted(double t);
 
   Scene scene_;
   std::vector<PersonIntent> intents_;
