@@ -16,9 +16,11 @@
 #include <vector>
 
 #include "command.hpp"
+#include "olivia/model/tensor.hpp"
 #include "tables.hpp"
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/harness.hpp"
+#include "olivia/sim/metrics.hpp"
 #include "olivia/sim/scenarios.hpp"
 
 namespace olivia::cli {
@@ -68,7 +70,7 @@ EvalArgs parse(const std::vector<std::string>& args) {
       if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
       return args[++i];
     };
-    if (k == "--planner") {
+    if (k == "--planner" || k == "--planners") {
       a.planners = split_commas(value());
       a.planners_given = true;
     }
@@ -106,14 +108,43 @@ EvalArgs parse(const std::vector<std::string>& args) {
 }
 
 nlohmann::json to_json(const EpisodeMetrics& m) {
-  return {{"scenario", m.scenario},   {"seed", m.seed},
-          {"planner", m.planner},     {"success", m.success},
-          {"collision", m.collision}, {"timeout", m.timeout},
-          {"time_to_goal", m.time_to_goal}, {"path_length_ratio", m.path_length_ratio},
-          {"jerk", m.jerk},           {"psv_025", m.psv_025},
-          {"psv_050", m.psv_050},     {"min_gap", m.min_gap},
-          {"mse", m.mse},             {"hausdorff", m.hausdorff},
-          {"plans", m.plans}};
+  nlohmann::json j = {{"scenario", m.scenario},   {"seed", m.seed},
+                      {"planner", m.planner},     {"success", m.success},
+                      {"collision", m.collision}, {"timeout", m.timeout},
+                      {"time_to_goal", m.time_to_goal}, {"path_length_ratio", m.path_length_ratio},
+                      {"jerk", m.jerk},           {"psv_025", m.psv_025},
+                      {"psv_050", m.psv_050},     {"min_gap", m.min_gap},
+                      {"mse", m.mse},             {"hausdorff", m.hausdorff},
+                      {"plans", m.plans}};
+  if (m.has_reference) {
+    j["ade"] = m.ade;
+    j["fde"] = m.fde;
+  }
+  return j;
+}
+
+// The replay families' reference row: a point walking straight from the real
+// walker's start to its goal at 1.2 m/s (metrics.hpp, straight_line_error).
+constexpr double kReferenceSpeed = 1.2;
+constexpr const char* kReferenceRow = "straight_1.2 (reference)";
+
+struct ReferenceRow {
+  std::vector<double> ade, fde;
+  nlohmann::json walkers = nlohmann::json::array();
+};
+
+ReferenceRow straight_line_row(const std::string& family, unsigned long long first,
+                               unsigned long long last) {
+  ReferenceRow row;
+  for (unsigned long long s = first; s <= last; ++s) {
+    const sim::World w = sim::make_world(family, s);
+    const sim::DisplacementError e = sim::straight_line_error(w.info().reference, kReferenceSpeed);
+    row.ade.push_back(e.ade);
+    row.fde.push_back(e.fde);
+    row.walkers.push_back(
+        {{"seed", s}, {"walker", w.info().reference_name}, {"ade", e.ade}, {"fde", e.fde}});
+  }
+  return row;
 }
 
 struct Job {
@@ -167,6 +198,9 @@ int run_eval(const std::vector<std::string>& argv) {
     }
   };
   std::vector<std::thread> threads;
+  // Episodes run in parallel: each keeps its model's matrix products on its own thread
+  // (an OpenMP team per job oversubscribes the cores; measured 10x slower on 2 cores).
+  if (a.jobs > 1) model::set_num_threads(1);
   for (int t = 0; t < a.jobs; ++t) threads.emplace_back(worker);
   for (auto& t : threads) t.join();
   if (isatty(2)) std::fprintf(stderr, "\n");
@@ -176,17 +210,30 @@ int run_eval(const std::vector<std::string>& argv) {
   std::map<std::pair<std::string, std::string>, std::vector<const EpisodeMetrics*>> by;
   for (std::size_t i = 0; i < jobs.size(); ++i) by[{jobs[i].scenario, jobs[i].planner}].push_back(&results[i]);
   nlohmann::json summary = nlohmann::json::array();
-  std::printf("%-30s %-13s %5s %5s %11s %11s %11s %11s %11s %6s %6s\n", "scenario", "planner", "succ",
+  nlohmann::json references = nlohmann::json::array();
+  // Families with a reference path (the replays of real walkers) add ADE/FDE columns
+  // and a reference row; without one the table is as it always was.
+  bool with_ref = false;
+  for (const auto& f : families) with_ref = with_ref || sim::is_replay(f);
+  const int pw = with_ref ? static_cast<int>(std::string(kReferenceRow).size()) : 13;
+  std::printf("%-30s %-*s %5s %5s %11s %11s %11s %11s %11s %6s %6s", "scenario", pw, "planner", "succ",
               "coll", "MSE", "Haus", "PSV0.25 s", "PSV0.5 s", "time s", "len", "jerk");
+  if (with_ref) std::printf(" %11s %11s", "ADE m", "FDE m");
+  std::printf("\n");
   const auto fmt = [](const sim::MeanStd& m) {
     char buf[32];
     std::snprintf(buf, sizeof buf, "%.3f±%.3f", m.mean, m.stddev);
     return std::string(buf);
   };
+  const auto ms = [](const std::vector<double>& v) {
+    const auto m = sim::mean_std(v);
+    return nlohmann::json{{"mean", m.mean}, {"std", m.stddev}};
+  };
   for (const auto& f : families) {
+    const bool has_ref = sim::is_replay(f);
     for (const auto& p : a.planners) {
       const auto& eps = by[{f, p}];
-      std::vector<double> mse, haus, psv25, psv50, time, len, jerk;
+      std::vector<double> mse, haus, psv25, psv50, time, len, jerk, ade, fde;
       int succ = 0, coll = 0;
       for (const auto* m : eps) {
         succ += m->success;
@@ -198,28 +245,47 @@ int run_eval(const std::vector<std::string>& argv) {
         time.push_back(m->time_to_goal);
         len.push_back(m->path_length_ratio);
         jerk.push_back(m->jerk);
+        if (m->has_reference) {
+          ade.push_back(m->ade);
+          fde.push_back(m->fde);
+        }
       }
       const double n = std::max<std::size_t>(1, eps.size());
-      std::printf("%-30s %-13s %4.0f%% %4.0f%% %11s %11s %11s %11s %11s %6.2f %6.2f\n", f.c_str(),
+      std::printf("%-30s %-*s %4.0f%% %4.0f%% %11s %11s %11s %11s %11s %6.2f %6.2f", f.c_str(), pw,
                   p.c_str(), 100.0 * succ / n, 100.0 * coll / n, fmt(sim::mean_std(mse)).c_str(),
                   fmt(sim::mean_std(haus)).c_str(), fmt(sim::mean_std(psv25)).c_str(),
                   fmt(sim::mean_std(psv50)).c_str(), fmt(sim::mean_std(time)).c_str(),
                   sim::mean_std(len).mean, sim::mean_std(jerk).mean);
-      const auto ms = [](const std::vector<double>& v) {
-        const auto m = sim::mean_std(v);
-        return nlohmann::json{{"mean", m.mean}, {"std", m.stddev}};
-      };
-      summary.push_back({{"scenario", f},       {"planner", p},          {"episodes", eps.size()},
-                         {"success_rate", succ / n}, {"collision_rate", coll / n},
-                         {"mse", ms(mse)},      {"hausdorff", ms(haus)}, {"psv_025", ms(psv25)},
-                         {"psv_050", ms(psv50)}, {"time_to_goal", ms(time)},
-                         {"path_length_ratio", ms(len)}, {"jerk", ms(jerk)}});
+      if (with_ref && has_ref)
+        std::printf(" %11s %11s", fmt(sim::mean_std(ade)).c_str(), fmt(sim::mean_std(fde)).c_str());
+      else if (with_ref)
+        std::printf(" %11s %11s", "-", "-");
+      std::printf("\n");
+      nlohmann::json row = {{"scenario", f},       {"planner", p},          {"episodes", eps.size()},
+                            {"success_rate", succ / n}, {"collision_rate", coll / n},
+                            {"mse", ms(mse)},      {"hausdorff", ms(haus)}, {"psv_025", ms(psv25)},
+                            {"psv_050", ms(psv50)}, {"time_to_goal", ms(time)},
+                            {"path_length_ratio", ms(len)}, {"jerk", ms(jerk)}};
+      if (has_ref) {
+        row["ade"] = ms(ade);
+        row["fde"] = ms(fde);
+      }
+      summary.push_back(row);
     }
+    if (!has_ref) continue;
+    const ReferenceRow ref = straight_line_row(f, a.seed_first, a.seed_last);
+    std::printf("%-30s %-*s %5s %5s %11s %11s %11s %11s %11s %6s %6s %11s %11s\n", f.c_str(), pw,
+                kReferenceRow, "-", "-", "-", "-", "-", "-", "-", "-", "-",
+                fmt(sim::mean_std(ref.ade)).c_str(), fmt(sim::mean_std(ref.fde)).c_str());
+    references.push_back({{"scenario", f}, {"name", "straight_1.2"}, {"speed", kReferenceSpeed},
+                          {"episodes", ref.ade.size()}, {"ade", ms(ref.ade)}, {"fde", ms(ref.fde)},
+                          {"walkers", ref.walkers}});
   }
   if (!a.json_path.empty()) {
     nlohmann::json episodes = nlohmann::json::array();
     for (const auto& m : results) episodes.push_back(to_json(m));
-    const nlohmann::json doc = {{"summary", summary}, {"episodes", episodes}};
+    nlohmann::json doc = {{"summary", summary}, {"episodes", episodes}};
+    if (!references.empty()) doc["references"] = references;
     if (a.json_path == "-") {
       std::cout << doc.dump(2) << "\n";
     } else {
@@ -234,7 +300,7 @@ int run_eval(const std::vector<std::string>& argv) {
 }  // namespace
 
 OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic world",
-                   "usage: olivia eval [--planner P[,P...]] [--scenario F|paper4|all|train|held_out]\n"
+                   "usage: olivia eval [--planner[s] P[,P...]] [--scenario F[,F...]|paper4|all|train|held_out]\n"
                    "                   [--seeds A..B | --trials N] [--json [FILE]] [--jobs N]\n"
                    "                   [--model DIR] [--server URL] [--controller follower|nc] [--shield]\n"
                    "                   [--no-compare]\n"
@@ -245,6 +311,12 @@ OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic 
                    "Prints mean±std per scenario and planner: success and collision rates, open-loop\n"
                    "MSE (m^2) and Hausdorff (m) against the expert at every re-plan, PSV (s) at 0.25 m\n"
                    "and 0.5 m, time, path-length ratio and jerk (m/s^3).\n\n"
+                   "Replays of real pedestrians (--scenario replay, the recordings' test part, or\n"
+                   "replay_train; not in `all`): the robot replaces one real walker among the others,\n"
+                   "who do not react; ADE and FDE (m) of its path against the walker's real one are\n"
+                   "added, with the reference row \"straight_1.2 (reference)\": a point walking\n"
+                   "straight from the walker's start to its goal at 1.2 m/s. In --json: per-episode\n"
+                   "\"ade\"/\"fde\", and \"references\" with the chosen walker of each seed.\n\n"
                    "planners: expert, expert_blind (the expert without camera-only cues), straight,\n"
                    "          dwa_social, cv_dwa, social_force; model (with --model DIR) when a model\n"
                    "          adapter has registered itself; server (with --server URL, the default\n"
