@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "olivia/model/tensor.hpp"
 #include "olivia/sim/camera.hpp"
 #include "olivia/sim/dataset.hpp"
 #include "olivia/sim/lidar.hpp"
@@ -152,7 +153,13 @@ int run_generate(const Args& a) {
   if (a.driver.empty() && (!a.model.empty() || !a.controller.empty()))
     usage_error("--model and --controller need --driver");
   c.validate();
-  if (!c.driver.empty()) sim::make_planner(c.driver, c.driver_options);  // a bad name or model fails now
+  if (!c.driver.empty()) {
+    sim::make_planner(c.driver, c.driver_options);  // a bad name or model fails now
+    // Episodes run on their own threads: a model driver's matrix products stay on the
+    // calling thread (an OpenMP team per worker oversubscribes the cores: measured 10x
+    // slower on 2 cores, DECISIONS.md "Training").
+    model::set_num_threads(1);
+  }
 
   sim::DatasetProgress progress;
   progress.episodes_total = c.episodes;

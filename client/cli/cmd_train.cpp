@@ -60,6 +60,7 @@ TrainArgs parse(const std::vector<std::string>& args) {
     else if (k == "--keep-checkpoints") a.keep_checkpoints = true;
     else if (k == "--warm-tpn") a.warm_tpn = true;
     else if (k == "--clearance-weight") a.tpn.clearance_weight = std::stof(v());
+    else if (k == "--lr-tpn") a.tpn.lr = std::stof(v());
     else if (k == "--threads") a.threads = std::stoi(v());
     else if (k == "--max-samples") a.max_samples = std::stoull(v());
     else if (k == "--bank-size") a.bank_size = std::stoi(v());
@@ -235,7 +236,7 @@ OLIVIA_CLI_COMMAND(
     "             [--epochs-tsm N] [--minutes-sc-clip M] [--minutes-tpn M] [--minutes-tsm M]\n"
     "             [--zero image|lidar|text|goal] [--threads T] [--max-samples N] [--bank-size N]\n"
     "             [--max-tokens N (truncate captions in training; default 248)]\n"
-    "             [--resume] [--keep-checkpoints] [--warm-tpn] [--clearance-weight W]\n"
+    "             [--resume] [--keep-checkpoints] [--warm-tpn] [--clearance-weight W] [--lr-tpn LR]\n"
     "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
     "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages; --warm-tpn\n"
     "also starts the TPN from --init's (a DAgger round continues training on aggregated data);\n"
