@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(olivia_nav VERSION 0.1.0 LANGUAGES CXX C)
+project(olivia_nav VERSION 0.6.0 LANGUAGES CXX C)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -31,6 +31,7 @@ elseif(OLIVIA_ARCH)
 endif()
 
 include(cmake/warnings.cmake)
+include(cmake/version.cmake)
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -2,7 +2,7 @@
 find_package(OpenSSL REQUIRED)
 olivia_library(olivia_server)
 target_link_libraries(olivia_server
-  PUBLIC olivia_model olivia_store nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC olivia_model olivia_store olivia_version nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE httplib::httplib OpenSSL::Crypto)
 target_compile_definitions(olivia_server PRIVATE OLIVIA_DEFAULT_MODEL_DIR="${OLIVIA_DEFAULT_MODEL_DIR}"
                                                  OLIVIA_WEB_DIR="${CMAKE_SOURCE_DIR}/web")

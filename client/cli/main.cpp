@@ -8,6 +8,7 @@
 
 #include "command.hpp"
 #include "olivia/model/error.hpp"
+#include "olivia/version.hpp"
 
 namespace olivia::cli {
 
@@ -31,7 +32,8 @@ static void print_help() {
   std::sort(cmds.begin(), cmds.end(), [](auto& a, auto& b) { return a.name < b.name; });
   std::printf(
       "usage: olivia <command> [options]\n"
-      "       olivia <command> --help\n\n"
+      "       olivia <command> --help\n"
+      "       olivia --version\n\n"
       "OLiVia-Nav tools: local commands work on files, remote ones talk to an oliviad.\n\n"
       "commands:\n");
   for (const auto& c : cmds) std::printf("  %-10s %s\n", c.name.c_str(), c.summary.c_str());
@@ -52,6 +54,10 @@ int main(int argc, char** argv) {
       std::string(argv[1]) == "help") {
     print_help();
     return argc < 2 ? kExitUsage : kExitOk;
+  }
+  if (std::string(argv[1]) == "--version") {
+    std::printf("olivia %s (commit %s)\n", olivia::kVersion, olivia::kGitCommit);
+    return kExitOk;
   }
   const std::string name = argv[1];
   std::vector<std::string> args(argv + 2, argv + argc);

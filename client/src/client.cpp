@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "olivia/client/errors.hpp"
+#include "olivia/version.hpp"
 
 namespace olivia::client {
 
@@ -60,12 +61,16 @@ nlohmann::json Response::json() const {
 }
 
 namespace {
+// "olivia/VERSION": the daemon's log and a proxy's can tell the project's client apart.
+std::string user_agent() { return std::string("olivia/") + kVersion; }
+
 void configure(httplib::Client& h, const ClientConfig& c, std::chrono::milliseconds read_timeout) {
   h.set_connection_timeout(c.connect_timeout);
   h.set_read_timeout(read_timeout);
   h.set_write_timeout(c.read_timeout);
   h.set_keep_alive(true);
   if (!c.token.empty()) h.set_bearer_token_auth(c.token.c_str());
+  h.set_default_headers({{"User-Agent", user_agent()}});
 }
 }  // namespace
 

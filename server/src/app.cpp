@@ -8,7 +8,9 @@
 
 #include "olivia/model/tensor.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/server/origin_guard.hpp"
 #include "olivia/server/routes_web.hpp"
+#include "olivia/version.hpp"
 
 namespace olivia::server {
 
@@ -82,6 +84,10 @@ App::App(ServerConfig config) : config_(std::move(config)) {
     std::vector<std::pair<std::string, double>> v;
     if (auto m = model_.get()) v.emplace_back("version=\"" + m->version + "\"", 1);
     return v;
+  });
+  metrics_.add_gauge("olivia_build_info", "The daemon's version and git commit (value 1).", [] {
+    return std::vector<std::pair<std::string, double>>{
+        {std::string("version=\"") + kVersion + "\",commit=\"" + kGitCommit + "\"", 1}};
   });
   metrics_.add_gauge("olivia_ready", "1 when /readyz answers 200.", [this] {
     return std::vector<std::pair<std::string, double>>{{"", not_ready_reason().empty() ? 1.0 : 0.0}};
@@ -311,7 +317,15 @@ Response App::handle(Request& req) {
   Response res;
   try {
     auto m = router_.match(req.method, req.path, req.path_params);
-    if (!m.route) {
+    if (m.route) route_name = m.route->name;
+    // Before anything else: a Host that is not this daemon's, and (without tokens) a
+    // browser's request from another site, reach no route (origin_guard.hpp).
+    if (auto refused = refuse_foreign_request(req, config_, auth_->enabled())) {
+      res = std::move(*refused);
+      log_detail = "refused: host '" + req.header("host").substr(0, 100) + "', origin '" +
+                   req.header("origin").substr(0, 100) + "', sec-fetch-site '" +
+                   req.header("sec-fetch-site").substr(0, 20) + "'";
+    } else if (!m.route) {
       if (!m.allowed.empty()) {
         std::string allow;
         for (const auto& a : m.allowed) allow += (allow.empty() ? "" : ", ") + a;
@@ -322,7 +336,6 @@ Response App::handle(Request& req) {
         res = error_response(404, "not_found", "no route for " + req.method + " " + req.path);
       }
     } else {
-      route_name = m.route->name;
       bool allowed = true;
       if (m.route->role != Role::kNone) {
         if (!auth_->enabled()) {
@@ -363,7 +376,7 @@ Response App::handle(Request& req) {
 
 void App::register_service_routes() {
   router_.add({"GET", "/healthz", Role::kNone, "healthz", [](Request&) {
-                 return Response::json({{"status", "ok"}});
+                 return Response::json({{"status", "ok"}, {"version", kVersion}, {"commit", kGitCommit}});
                }});
   router_.add({"GET", "/readyz", Role::kNone, "readyz", [this](Request&) {
                  auto reason = not_ready_reason();

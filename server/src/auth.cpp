@@ -47,6 +47,27 @@ std::string generate_token() {
   return t;
 }
 
+namespace {
+// Why `token` is a placeholder from an example or a template (docker/k8s/secret.yaml
+// ships "olv_REPLACE_WITH_openssl_rand_hex_32_00000000"), or "" for a plausible token. A
+// token from `openssl rand -hex 32` or `head -c 32 /dev/urandom | base64` never contains
+// these words, and a run of 8 equal characters comes up in about one hex token in five
+// million.
+std::string placeholder_reason(const std::string& token) {
+  std::string low = token;
+  std::transform(low.begin(), low.end(), low.begin(),
+                 [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+  for (const char* word : {"change", "replace", "example", "placeholder"}) {
+    if (low.find(word) != std::string::npos) return std::string("contains \"") + word + "\"";
+  }
+  for (std::size_t i = 0, run = 1; i + 1 < low.size(); ++i) {
+    run = low[i + 1] == low[i] ? run + 1 : 1;
+    if (run >= 8) return "has 8 or more equal characters in a row";
+  }
+  return "";
+}
+}  // namespace
+
 TokenAuth::TokenAuth(store::Database* db, const std::string& tokens_file) : db_(db) {
   if (!tokens_file.empty()) {
     std::ifstream in(tokens_file);
@@ -64,6 +85,12 @@ TokenAuth::TokenAuth(store::Database* db, const std::string& tokens_file) : db_(
         throw Error(ErrorKind::kInvalidArgument,
                     "--tokens: line " + std::to_string(n) +
                         ": expected 'robot|operator|admin NAME TOKEN' with a token of 16+ characters");
+      }
+      if (const auto why = placeholder_reason(token); !why.empty()) {
+        throw Error(ErrorKind::kInvalidArgument,
+                    "--tokens: line " + std::to_string(n) + ": the token of '" + name.substr(0, 64) +
+                        "' is a placeholder (it " + why + "); generate one, e.g. `openssl rand -hex 32` " +
+                        "(docker/README.md, \"Tokens\")");
       }
       file_entries_.push_back({sha256_hex(token), {*r, name}});
     }

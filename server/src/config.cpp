@@ -1,9 +1,12 @@
 #include "olivia/server/config.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <filesystem>
 #include <functional>
 #include <sstream>
+
+#include "olivia/server/origin_guard.hpp"
 
 extern char** environ;
 
@@ -71,6 +74,41 @@ const std::vector<Option>& options() {
                    return parse_number(v.substr(colon + 1), c.port, 0, 65535);
                  },
                  [](const ServerConfig& c) { return c.listen(); }});
+    t.push_back({{"--allowed-host", "OLIVIA_ALLOWED_HOSTS", "NAME", "",
+                  "a name the Host header may carry besides 127.0.0.1, localhost, [::1], the --listen "
+                  "address and the connection's own address: NAME (any port) or NAME:PORT; repeatable, "
+                  "comma-separated in the environment (DNS rebinding: other names get 421)"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   std::string bad;
+                   for (std::size_t pos = 0; pos <= v.size();) {
+                     const auto comma = std::min(v.find(',', pos), v.size());
+                     auto name = v.substr(pos, comma - pos);
+                     name.erase(0, std::min(name.find_first_not_of(" \t"), name.size()));
+                     name.erase(name.find_last_not_of(" \t") + 1);
+                     if (parse_host_port(name)) {
+                       c.allowed_hosts.push_back(name);
+                     } else if (!name.empty()) {
+                       bad += (bad.empty() ? "'" : ", '") + name + "'";
+                     }
+                     pos = comma + 1;
+                   }
+                   return bad.empty() ? "" : bad + " is not NAME or NAME:PORT";
+                 },
+                 [](const ServerConfig& c) {
+                   std::string out;
+                   for (const auto& h : c.allowed_hosts) out += (out.empty() ? "" : ",") + h;
+                   return out;
+                 }});
+    t.push_back({{"--check-host", "OLIVIA_CHECK_HOST", "on|off", "",
+                  "with tokens, refuse (421) a Host that is not the listen address or an --allowed-host, as "
+                  "a daemon without tokens always does; off suits a proxy that rewrites Host"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   if (v == "on" || v == "1" || v == "true") c.check_host = true;
+                   else if (v == "off" || v == "0" || v == "false") c.check_host = false;
+                   else return "'" + v + "' is not on or off";
+                   return "";
+                 },
+                 [](const ServerConfig& c) { return std::string(c.check_host ? "on" : "off"); }});
     t.push_back(text("--data", "OLIVIA_DATA", "DIR",
                      "data directory: SQLite store, image blobs, model versions", &ServerConfig::data_dir));
     t.push_back(text("--model", "OLIVIA_MODEL", "DIR",
@@ -326,6 +364,7 @@ std::string help_text() {
     os << "                            [env " << o.env << "; default "
        << (o.default_value.empty() ? "none" : o.default_value) << "]\n";
   }
+  os << "  --version                 the version and the git commit it was built from\n";
   os << "  --help                    this text\n";
   return os.str();
 }

@@ -71,6 +71,7 @@ struct HttpServer::Impl {
     r.method = in.method;
     r.path = in.path;
     r.remote_addr = in.remote_addr;
+    r.local_addr = in.local_addr;
     for (const auto& [k, v] : in.params) r.query.emplace(k, v);
     for (const auto& [k, v] : in.headers) {
       std::string lower = k;
@@ -320,7 +321,9 @@ int run_daemon(const ServerConfig& config) {
   HttpServer http(app, config);
   const int port = http.bind();
   log_info("listening", {{"address", config.host}, {"port", port}, {"data", config.data_dir},
-                         {"auth", app.auth().enabled() ? "tokens" : "none (loopback development)"}});
+                         {"auth", app.auth().enabled() ? "tokens" : "none (loopback development)"},
+                         {"host_check", !app.auth().enabled() || config.check_host ? "on" : "off"},
+                         {"cross_site", app.auth().enabled() ? "not checked (tokens required)" : "refused"}});
   app.start_model_load();  // the server is up before the model loads
 
   std::thread signals([&] {

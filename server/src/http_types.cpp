@@ -84,6 +84,7 @@ static const char* type_for_status(int status) {
     case 413: return "payload_too_large";
     case 414: return "invalid_request";
     case 415: return "unsupported_media_type";
+    case 421: return "misdirected_request";
     case 429: return "overloaded";
     case 503: return "overloaded";
     default: return status >= 500 ? "internal" : "invalid_request";

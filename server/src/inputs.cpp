@@ -1,6 +1,8 @@
 #include "inputs.hpp"
 
+#include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -11,11 +13,19 @@
 namespace olivia::server {
 
 nlohmann::json json_body(const Request& req) {
-  const std::string ct = req.header("content-type");
-  const std::string base = ct.substr(0, ct.find(';'));
-  if (!base.empty() && base != "application/json" && base != "application/x-www-form-urlencoded" &&
-      base != "text/plain") {
-    throw HttpError(ErrorKind::kUnsupported, "body: expected application/json, got " + base);
+  // Only application/json: text/plain, form-encoded and type-less bodies are what a page
+  // on another site can send without a CORS preflight (SECURITY.md).
+  std::string base = req.header("content-type");
+  base = base.substr(0, base.find(';'));
+  base.erase(0, std::min(base.find_first_not_of(" \t"), base.size()));
+  base.erase(base.find_last_not_of(" \t") + 1);
+  std::transform(base.begin(), base.end(), base.begin(),
+                 [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+  if (base != "application/json") {
+    throw HttpError(ErrorKind::kUnsupported,
+                    "body: expected Content-Type: application/json, got " +
+                        (base.empty() ? std::string("none") : base.substr(0, 100)) +
+                        " (curl: -H 'Content-Type: application/json')");
   }
   if (req.body.empty()) bad_request("body: empty; expected a JSON object");
   auto j = parse_request_json(req.body, "body");

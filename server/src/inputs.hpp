@@ -16,8 +16,9 @@
 
 namespace olivia::server {
 
-// The body as a JSON object. Accepts application/json, a missing content type and
-// application/x-www-form-urlencoded (curl -d); others get 415.
+// The body as a JSON object. Accepts application/json only (charset and other parameters
+// allowed): any other Content-Type, or none, gets 415 (curl -d needs -H 'Content-Type:
+// application/json').
 nlohmann::json json_body(const Request& req);
 // Every JSON a request carries goes through here (bodies, parts, import lines): 400
 // "<what>: nested deeper than 64 levels" past JsonLimits, else parse_json's value

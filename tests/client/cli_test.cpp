@@ -1,6 +1,7 @@
 // The olivia executable: help, exit codes.
 #include <gtest/gtest.h>
 
+#include "olivia/version.hpp"
 #include "process.hpp"
 #include "test_support.hpp"
 
@@ -14,6 +15,12 @@ TEST(Cli, HelpListsCommandsAndExitCodes) {
   EXPECT_NE(out.find("usage: olivia <command>"), std::string::npos);
   EXPECT_NE(out.find("exit codes"), std::string::npos);
   EXPECT_NE(out.find("commands:"), std::string::npos);
+}
+
+TEST(Cli, VersionPrintsTheProjectVersionAndCommit) {
+  auto [rc, out] = olivia::test::run_capture(olivia_exe(), {"--version"});
+  EXPECT_EQ(rc, 0);
+  EXPECT_EQ(out, std::string("olivia ") + olivia::kVersion + " (commit " + olivia::kGitCommit + ")\n");
 }
 
 TEST(Cli, UnknownCommandIsAUsageError) {

@@ -6,9 +6,11 @@
 
 #include <atomic>
 #include <chrono>
+#include <mutex>
 #include <thread>
 
 #include "olivia/client/api.hpp"
+#include "olivia/version.hpp"
 
 namespace {
 
@@ -176,6 +178,42 @@ TEST(HttpClient, SendsTheBearerToken) {
   Client c(cfg);
   c.get_json("/x");
   EXPECT_EQ(auth, "Bearer olv_0123456789abcdef");
+}
+
+// Issue 17, item 2: every request says which client and version sent it.
+TEST(HttpClient, SendsItsVersionInTheUserAgent) {
+  StandIn s;
+  std::mutex mu;
+  std::vector<std::string> agents;
+  auto record = [&](const httplib::Request& req, httplib::Response& res) {
+    std::lock_guard lock(mu);
+    agents.push_back(req.get_header_value("User-Agent"));
+    res.set_content("{}", "application/json");
+  };
+  s.svr.Get("/x", record);
+  s.svr.Post("/x", record);
+  s.svr.Patch("/x", record);
+  s.svr.Delete("/x", record);
+  s.svr.Get("/events", [&](const httplib::Request& req, httplib::Response& res) {
+    {
+      std::lock_guard lock(mu);
+      agents.push_back(req.get_header_value("User-Agent"));
+    }
+    res.set_content("data: {}\n\n", "text/event-stream");
+  });
+  auto cfg = s.config();
+  cfg.token = "olv_0123456789abcdef";
+  Client c(cfg);
+  c.get_json("/x");
+  c.post_json("/x", {{"a", 1}});
+  c.patch_json("/x", {{"a", 1}});
+  c.del("/x");
+  c.post_multipart("/x", {{"f", "bytes", "f.bin", "application/octet-stream"}});
+  std::string err;
+  EXPECT_EQ(c.get_stream("/events", [](std::string_view) { return true; }, &err), 200);
+  std::lock_guard lock(mu);
+  ASSERT_EQ(agents.size(), 6u);
+  for (const auto& a : agents) EXPECT_EQ(a, std::string("olivia/") + olivia::kVersion);
 }
 
 TEST(HttpClient, ErrorBodiesBecomeTypedErrors) {

@@ -136,12 +136,13 @@ TEST(Attack, DeeplyNestedJsonIsRefusedBeforeParsing) {
   for (int depth : {50000, 100000}) {
     const std::string body = R"({"kind": "rebuild_bank", "params": {"x": )" + std::string(depth, '[') +
                              std::string(depth, ']') + "}}";
-    for (const char* ct : {"application/json", "text/plain"}) {
-      auto r = call(*d.app, "POST", "/v1/jobs", body, "", ct);
-      EXPECT_EQ(r.status, 400) << depth << " " << ct;
-      EXPECT_NE(body_json(r)["error"]["message"].get<std::string>().find("nested deeper than"), std::string::npos)
-          << r.body;
-    }
+    auto r = call(*d.app, "POST", "/v1/jobs", body);
+    EXPECT_EQ(r.status, 400) << depth;
+    EXPECT_NE(body_json(r)["error"]["message"].get<std::string>().find("nested deeper than"), std::string::npos)
+        << r.body;
+    // The cross-site text/plain variant is not even parsed now (issue 17: JSON bodies
+    // only as application/json).
+    EXPECT_EQ(call(*d.app, "POST", "/v1/jobs", body, "", "text/plain").status, 415) << depth;
   }
   // At the limit it is an ordinary body.
   const std::string ok = R"({"kind": "rebuild_bank", "params": {"x": )" + std::string(60, '[') +

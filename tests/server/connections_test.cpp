@@ -244,20 +244,20 @@ TEST(Connections, SlowClientsHoldNoWorkerAndAreCutOffAtTheDeadline) {
   for (int i = 0; i < 16; ++i) {
     const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
-    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nX-Slow: "));
+    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: "));
     slow.push_back({fd});
   }
   {  // a slow body: complete headers, then a byte at a time
     const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
-    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                              "Content-Length: 5000\r\n\r\n{"));
     slow.push_back({fd});
   }
   {  // a slow chunked body: a worker reads it, under the same deadline
     const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
-    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    ASSERT_TRUE(send_all(fd, "POST /v1/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                              "Transfer-Encoding: chunked\r\n\r\nfff\r\n{"));  // the drip stays inside this chunk
     slow.push_back({fd});
   }
@@ -330,7 +330,7 @@ TEST(Connections, PastTheConnectionCapsANewConnectionGetsAFast503) {
   auto hold = [&](const char* source) {
     for (int attempt = 0; attempt < 50; ++attempt) {
       const int fd = connect_loopback(d.port(), source);
-      if (fd >= 0 && send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n") &&
+      if (fd >= 0 && send_all(fd, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n") &&
           read_until_quiet(fd, milliseconds(300)).rfind("HTTP/1.1 200", 0) == 0) {
         return fd;
       }
@@ -347,7 +347,7 @@ TEST(Connections, PastTheConnectionCapsANewConnectionGetsAFast503) {
     const int fd = connect_loopback(d.port(), source);
     EXPECT_GE(fd, 0);
     const auto t = Clock::now();
-    send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n");
+    send_all(fd, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
     bool closed = false;
     const auto got = read_until_quiet(fd, milliseconds(3000), &closed);
     EXPECT_LT(ms_since(t), 1000.0);
@@ -369,7 +369,7 @@ TEST(Connections, PastTheConnectionCapsANewConnectionGetsAFast503) {
   EXPECT_EQ(total.rfind("HTTP/1.1 503", 0), 0u) << total;
   EXPECT_NE(total.find("--max-connections 6"), std::string::npos) << total;
   // The held connections are served normally, and one closing makes room.
-  ASSERT_TRUE(send_all(held[0], "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
+  ASSERT_TRUE(send_all(held[0], "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
   EXPECT_EQ(read_until_quiet(held[0], milliseconds(500)).rfind("HTTP/1.1 200", 0), 0u);
   ::close(held[1]);
   std::this_thread::sleep_for(milliseconds(200));
@@ -391,7 +391,7 @@ TEST(Connections, IdleKeepAliveConnectionsHoldNoWorkerAndAreClosed) {
   for (int i = 0; i < 20; ++i) {
     const int fd = connect_loopback(d.port());
     ASSERT_GE(fd, 0);
-    ASSERT_TRUE(send_all(fd, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
+    ASSERT_TRUE(send_all(fd, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
     EXPECT_EQ(read_until_quiet(fd, milliseconds(300)).rfind("HTTP/1.1 200", 0), 0u);
     idle.push_back(fd);
   }
@@ -404,7 +404,7 @@ TEST(Connections, IdleKeepAliveConnectionsHoldNoWorkerAndAreClosed) {
   EXPECT_LT(ms_since(t), 500.0);
   // Pipelining: two requests in one write, two answers in order.
   const int p = connect_loopback(d.port());
-  ASSERT_TRUE(send_all(p, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\nGET /readyz HTTP/1.1\r\nHost: x\r\n\r\n"));
+  ASSERT_TRUE(send_all(p, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\nGET /readyz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
   const auto both = read_until_quiet(p, milliseconds(500));
   const auto first = both.find("HTTP/1.1 200");
   ASSERT_NE(first, std::string::npos) << both;

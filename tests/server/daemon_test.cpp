@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "olivia/version.hpp"
 #include "process.hpp"
 #include "test_support.hpp"
 
@@ -20,6 +21,17 @@ TEST(Daemon, HelpListsEveryOptionAndTheTokenCommand) {
   for (const char* s : {"--listen", "--data", "--model", "--tokens", "--threads", "--log-level",
                         "--max-body-bytes", "OLIVIA_LISTEN", "token create"}) {
     EXPECT_NE(out.find(s), std::string::npos) << s;
+  }
+}
+
+TEST(Daemon, VersionPrintsTheProjectVersionAndCommit) {
+  auto [rc, out] = olivia::test::run_capture(oliviad(), {"--version"});
+  EXPECT_EQ(rc, 0);
+  EXPECT_EQ(out, std::string("oliviad ") + olivia::kVersion + " (commit " + olivia::kGitCommit + ")\n");
+  auto [rc2, help] = olivia::test::run_capture(oliviad(), {"--help"});
+  EXPECT_NE(help.find("--version"), std::string::npos);
+  for (const char* s : {"--allowed-host", "--check-host", "OLIVIA_ALLOWED_HOSTS"}) {
+    EXPECT_NE(help.find(s), std::string::npos) << s;
   }
 }
 

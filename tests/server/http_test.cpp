@@ -10,6 +10,7 @@
 #include "daemon_helpers.hpp"
 #include "raw_socket.hpp"
 #include "server_fixture.hpp"
+#include "olivia/version.hpp"
 
 namespace olivia::server {
 namespace {
@@ -71,6 +72,26 @@ TEST(Http, ReadyOnceAModelIsLoadedAndNotWhileDraining) {
   EXPECT_EQ(c.Get("/healthz")->status, 200);
 }
 
+// Issue 17, item 2: one project version and the commit it was configured from.
+TEST(Http, HealthzAndMetricsNameTheVersionAndCommit) {
+  ServerFixture f(ServerConfig{}, /*load_model=*/false);
+  auto c = f.client();
+  auto h = c.Get("/healthz");
+  ASSERT_TRUE(h);
+  EXPECT_EQ(h->status, 200);
+  const auto j = parse(h->body);
+  EXPECT_EQ(j["status"], "ok");
+  EXPECT_EQ(j["version"], olivia::kVersion);
+  EXPECT_EQ(j["commit"], olivia::kGitCommit);
+  EXPECT_EQ(std::string(olivia::kVersion).find_first_not_of("0123456789."), std::string::npos) << olivia::kVersion;
+  auto m = c.Get("/metrics");
+  ASSERT_TRUE(m);
+  const std::string line = std::string("\nolivia_build_info{version=\"") + olivia::kVersion + "\",commit=\"" +
+                           olivia::kGitCommit + "\"} 1\n";
+  EXPECT_NE(m->body.find(line), std::string::npos) << m->body;
+  EXPECT_NE(m->body.find("# TYPE olivia_build_info gauge"), std::string::npos);
+}
+
 TEST(Http, UnknownRoutesAndMethodsGetErrorJson) {
   ServerFixture f;
   auto c = f.client();
@@ -87,7 +108,7 @@ TEST(Http, MalformedRequestLineGetsErrorJson) {
   EXPECT_NE(out.find("HTTP/1.1 400"), std::string::npos) << out;
   EXPECT_NE(out.find("\"invalid_request\""), std::string::npos) << out;
   // Oversize headers too.
-  out = raw_request(f.port(), "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + std::string(20000, 'a') + "\r\n\r\n");
+  out = raw_request(f.port(), "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: " + std::string(20000, 'a') + "\r\n\r\n");
   EXPECT_NE(out.find("HTTP/1.1 400"), std::string::npos) << out.substr(0, 200);
   EXPECT_NE(out.find("\"invalid_request\""), std::string::npos);
 }
@@ -103,14 +124,14 @@ TEST(Http, OversizeBodiesAre413WhateverTheEncoding) {
   std::string big(10000, 'x');
   expect_error_json(c.Post("/echo", big, "application/octet-stream"), 413, "payload_too_large");
   // Chunked: no Content-Length to check, the reader must stop at the limit.
-  std::string chunked = "POST /echo HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n";
+  std::string chunked = "POST /echo HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\n";
   for (int i = 0; i < 10; ++i) chunked += "3e8\r\n" + std::string(1000, 'y') + "\r\n";
   chunked += "0\r\n\r\n";
   auto out = raw_request(f.port(), chunked);
   EXPECT_NE(out.find("HTTP/1.1 413"), std::string::npos) << out.substr(0, 300);
   EXPECT_NE(out.find("payload_too_large"), std::string::npos);
   // Small chunked bodies arrive whole.
-  std::string small = "POST /echo HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n"
+  std::string small = "POST /echo HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n"
                       "5\r\nhello\r\n0\r\n\r\n";
   out = raw_request(f.port(), small);
   EXPECT_NE(out.find("{\"bytes\":5}"), std::string::npos) << out;

@@ -20,6 +20,11 @@ struct ServerConfig {
                                  // + plan workers, so that waiting plans wait in the plan queue
   int max_connections = 1000;    // open connections in total; past it 503 with Retry-After
   int max_connections_per_client = 256;  // open connections from one client address; past it 503
+  // Which Host a request may name (DNS rebinding; server/src/origin_guard.cpp): the
+  // loopback names, the listen address, the connection's own address, and these
+  // ("name": any port, "name:port": that port). 421 otherwise.
+  std::vector<std::string> allowed_hosts;
+  bool check_host = false;       // the Host check with tokens too; without tokens it always applies
   // Data and model.
   std::string data_dir = "./var";    // SQLite store, blobs and model versions
   std::string model_dir;             // empty = the active version in the store, else the default

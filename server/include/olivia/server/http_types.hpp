@@ -31,6 +31,7 @@ struct Request {
   std::vector<FormPart> parts;  // multipart/form-data bodies, already split
   std::map<std::string, std::string> path_params;   // {id} etc., filled by the router
   std::string remote_addr;
+  std::string local_addr;  // the address the connection arrived on ("" when not over a socket)
   std::string request_id;
   Role role = Role::kNone;  // set by authentication
   std::string actor = "anonymous";  // token name for audit logs
