@@ -14,6 +14,7 @@
 #include "olivia/model/error.hpp"
 #include "olivia/model/bpe_trainer.hpp"
 #include "olivia/model/pipeline.hpp"
+#include "olivia/model/text_bank.hpp"
 #include "train_stages.hpp"
 
 namespace olivia::cli {
@@ -22,7 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 
 struct TrainArgs {
-  std::string data, out, preset = "lite", stage = "all", init;
+  std::string data, out, preset = "lite", stage = "all", init, tsm_text = "retrieved";
   unsigned long long seed = 0;
   bool resume = false, keep_checkpoints = false, warm_tpn = false;
   int threads = 2;
@@ -61,6 +62,11 @@ TrainArgs parse(const std::vector<std::string>& args) {
     else if (k == "--warm-tpn") a.warm_tpn = true;
     else if (k == "--clearance-weight") a.tpn.clearance_weight = std::stof(v());
     else if (k == "--lr-tpn") a.tpn.lr = std::stof(v());
+    else if (k == "--tsm-text") {
+      a.tsm_text = v();
+      if (a.tsm_text != "retrieved" && a.tsm_text != "caption")
+        throw Error(ErrorKind::kInvalidArgument, "--tsm-text retrieved|caption");
+    }
     else if (k == "--threads") a.threads = std::stoi(v());
     else if (k == "--max-samples") a.max_samples = std::stoull(v());
     else if (k == "--bank-size") a.bank_size = std::stoi(v());
@@ -182,20 +188,34 @@ int run_train(const std::vector<std::string>& argv) {
     metrics["tpn"] = train_tpn(tpn, image_emb, data, a.mask.tpn(), a.tpn, ctx);
     metrics["tpn"].erase("history");
   }
-  std::vector<std::string> longs;
-  for (const auto& s : data.samples) longs.push_back(s.caption_long);
-  const model::Mat text_emb = embed_all_texts(*clip, tok, longs, a.max_tokens);
-  model::Tsm tsm(pc.tsm);
-  tsm.init(rng);
-  metrics["tsm"] = train_tsm(tsm, tpn, image_emb, text_emb, data, a.mask, a.tsm, ctx);
-  metrics["tsm"].erase("history");
-
   // D_T seed captions: a seeded random subset of the training long captions.
   std::vector<int> order = data.train;
   std::shuffle(order.begin(), order.end(), rng);
   std::vector<std::string> bank;
   for (int i = 0; i < std::min<int>(a.bank_size, static_cast<int>(order.size())); ++i)
     bank.push_back(data.samples[order[static_cast<std::size_t>(i)]].caption_long);
+
+  // The TSM's text input. "retrieved" (default): what the pipeline gives it when it
+  // plans, the bank caption nearest to the frame's E_I (top-1 cosine in D_T, as
+  // Pipeline::plan retrieves it); "caption": the frame's own long caption, which the
+  // pipeline never has at inference (DECISIONS.md "Planner").
+  model::Mat text_emb;
+  if (a.tsm_text == "retrieved") {
+    model::TextBank tb(cc.embed_dim);
+    tb.add_all(bank, embed_all_texts(*clip, tok, bank, a.max_tokens));
+    text_emb = model::Mat(image_emb.rows(), cc.embed_dim);
+    for (Eigen::Index i = 0; i < image_emb.rows(); ++i)
+      text_emb.row(i) = tb.embedding(static_cast<std::size_t>(tb.top_k(image_emb.row(i), 1).at(0).index));
+  } else {
+    std::vector<std::string> longs;
+    for (const auto& s : data.samples) longs.push_back(s.caption_long);
+    text_emb = embed_all_texts(*clip, tok, longs, a.max_tokens);
+  }
+  model::Tsm tsm(pc.tsm);
+  tsm.init(rng);
+  metrics["tsm"] = train_tsm(tsm, tpn, image_emb, text_emb, data, a.mask, a.tsm, ctx);
+  metrics["tsm"]["text"] = a.tsm_text;
+  metrics["tsm"].erase("history");
 
   const double wall = now_seconds() - t_start;
   metrics["train_wall_seconds"] = wall;
@@ -237,10 +257,13 @@ OLIVIA_CLI_COMMAND(
     "             [--zero image|lidar|text|goal] [--threads T] [--max-samples N] [--bank-size N]\n"
     "             [--max-tokens N (truncate captions in training; default 248)]\n"
     "             [--resume] [--keep-checkpoints] [--warm-tpn] [--clearance-weight W] [--lr-tpn LR]\n"
+    "             [--tsm-text retrieved|caption]\n"
     "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
     "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages; --warm-tpn\n"
     "also starts the TPN from --init's (a DAgger round continues training on aggregated data);\n"
-    "--clearance-weight W adds the clearance loss (every mode away from LiDAR obstacles) to WTA. Checkpoints per\n"
+    "--clearance-weight W adds the clearance loss (every mode away from LiDAR obstacles) to WTA;\n"
+    "--tsm-text: the TSM learns from the bank caption retrieved for the frame, as at inference\n"
+    "(default), or from the frame's own caption. Checkpoints per\n"
     "epoch in MODEL_DIR/checkpoints/ with the AdamW moments (--resume continues where it stopped). --zero trains\n"
     "an ablation with that input zeroed (recorded in config.json and used at inference).",
     run_train);
