@@ -11,8 +11,10 @@ add_executable(oliviad main/oliviad.cpp)
 target_link_libraries(oliviad PRIVATE olivia_server)
 olivia_target_defaults(oliviad)
 
-# The OpenAPI document is compiled in, so a container needs no extra files.
+# The OpenAPI document is compiled in, so a container needs no extra files; editing it
+# re-runs CMake (file(READ) alone would leave the old copy compiled in).
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/api/openapi.json OLIVIA_OPENAPI_JSON)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/api/openapi.json)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/api/openapi_spec.cpp.in
                ${CMAKE_CURRENT_BINARY_DIR}/openapi_spec.cpp @ONLY)
 target_sources(olivia_server PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/openapi_spec.cpp)

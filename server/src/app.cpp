@@ -4,11 +4,13 @@
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <random>
 #include <set>
 
 #include "olivia/model/tensor.hpp"
 #include "olivia/server/log.hpp"
 #include "olivia/server/origin_guard.hpp"
+#include "olivia/server/process_stats.hpp"
 #include "olivia/server/routes_web.hpp"
 #include "olivia/version.hpp"
 
@@ -16,8 +18,47 @@ namespace olivia::server {
 
 namespace fs = std::filesystem;
 
-App::App(ServerConfig config) : config_(std::move(config)) {
+namespace {
+
+// 16 hex digits drawn at start-up: request ids ("<prefix>-<counter>") of two runs of the
+// daemon, or of two daemons behind one proxy, never collide (the counter alone restarted at 1).
+std::string random_request_id_prefix() {
+  std::random_device rd;
+  const std::uint64_t r = (static_cast<std::uint64_t>(rd()) << 32) ^ rd();
+  char buf[24];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(r));
+  return buf;
+}
+
+// The standard process_* series (as the Prometheus client libraries name them).
+void add_process_metrics(Metrics& m) {
+  using Series = std::vector<std::pair<std::string, double>>;
+  auto one = [](double ProcessStats::*field) {
+    return [field] {
+      const auto s = read_process_stats();
+      return s ? Series{{"", (*s).*field}} : Series{};
+    };
+  };
+  m.add_counter("process_cpu_seconds_total", "User and system CPU time spent, in seconds.", one(&ProcessStats::cpu_seconds));
+  m.add_gauge("process_resident_memory_bytes", "Resident memory size in bytes.", one(&ProcessStats::resident_bytes));
+  m.add_gauge("process_virtual_memory_bytes", "Virtual memory size in bytes.", one(&ProcessStats::virtual_bytes));
+  m.add_gauge("process_start_time_seconds", "Start time of the process since the Unix epoch, in seconds.",
+              one(&ProcessStats::start_time_seconds));
+  m.add_gauge("process_open_fds", "Open file descriptors.", [] {
+    const auto s = read_process_stats();
+    return s ? Series{{"", static_cast<double>(s->open_fds)}} : Series{};
+  });
+  m.add_gauge("process_max_fds", "The limit of open file descriptors.", [] {
+    const auto s = read_process_stats();
+    return s && s->max_fds > 0 ? Series{{"", static_cast<double>(s->max_fds)}} : Series{};
+  });
+}
+
+}  // namespace
+
+App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(random_request_id_prefix()) {
   set_log_level(config_.log_level);
+  set_access_log(config_.access_log);
   // Plans run concurrently on the HTTP workers, one request per core: a matrix product
   // that fanned out to an OpenMP team per request would oversubscribe the cores and spin.
   model::set_num_threads(1);
@@ -47,11 +88,14 @@ App::App(ServerConfig config) : config_(std::move(config)) {
     teacher_queue_ = std::make_unique<TeacherQueue>(*teacher_, *db_, *blobs_,
                                                     [this](std::int64_t id) { caption_changed(id); });
   }
-  metrics_.add_gauge("olivia_plan_queue", "Plans computing and waiting for a slot.", [this] {
+  metrics_.add_gauge("olivia_plan_queue_requests",
+                     "Requests (plan, retrieve, embed) computing in a plan slot or waiting for one.", [this] {
     return std::vector<std::pair<std::string, double>>{{"state=\"running\"", plan_gate_->running()},
                                                        {"state=\"waiting\"", plan_gate_->waiting()}};
   });
-  metrics_.add_gauge("olivia_llu_buffer", "LLU buffer: images by status and frames waiting to be stored.", [this] {
+  metrics_.add_gauge("olivia_plans_in_flight", "POST /v1/plan requests being handled (waiting, computing or answering).",
+                     [this] { return std::vector<std::pair<std::string, double>>{{"", metrics_.in_flight("plan")}}; });
+  metrics_.add_gauge("olivia_llu_buffer_images", "LLU buffer: images by status and frames waiting to be stored.", [this] {
     std::vector<std::pair<std::string, double>> v;
     try {
       db_->read([&](store::Connection& c) {
@@ -64,6 +108,22 @@ App::App(ServerConfig config) : config_(std::move(config)) {
     v.emplace_back("status=\"queued\"", static_cast<double>(buffer_->depth()));
     return v;
   });
+  metrics_.add_counter("olivia_llu_frames_total", "Plan frames offered to the LLU buffer, by what became of them.", [this] {
+    const auto n = buffer_->counts();
+    return std::vector<std::pair<std::string, double>>{
+        {"outcome=\"stored\"", static_cast<double>(n.stored)},
+        {"outcome=\"duplicate\"", static_cast<double>(n.duplicate)},
+        {"outcome=\"queue_full\"", static_cast<double>(n.queue_full)},
+        {"outcome=\"sampled_out\"", static_cast<double>(n.sampled_out)},
+        {"outcome=\"failed\"", static_cast<double>(n.failed)}};
+  });
+  if (teacher_queue_) {
+    metrics_.add_counter("olivia_teacher_captions_total", "Images the teacher VLM captioned or failed to caption.", [this] {
+      const auto n = teacher_queue_->counts();
+      return std::vector<std::pair<std::string, double>>{{"outcome=\"captioned\"", static_cast<double>(n.captioned)},
+                                                         {"outcome=\"failed\"", static_cast<double>(n.failed)}};
+    });
+  }
   metrics_.add_gauge("olivia_jobs", "Jobs by state.", [this] {
     std::vector<std::pair<std::string, double>> v;
     try {
@@ -75,7 +135,7 @@ App::App(ServerConfig config) : config_(std::move(config)) {
     }
     return v;
   });
-  metrics_.add_gauge("olivia_bank_size", "Captions in the text bank D_T of the served model.", [this] {
+  metrics_.add_gauge("olivia_bank_captions", "Captions in the text bank D_T of the served model.", [this] {
     std::vector<std::pair<std::string, double>> v;
     if (auto m = model_.get()) v.emplace_back("", m->bank ? static_cast<double>(m->bank->size()) : 0.0);
     return v;
@@ -92,6 +152,7 @@ App::App(ServerConfig config) : config_(std::move(config)) {
   metrics_.add_gauge("olivia_ready", "1 when /readyz answers 200.", [this] {
     return std::vector<std::pair<std::string, double>>{{"", not_ready_reason().empty() ? 1.0 : 0.0}};
   });
+  add_process_metrics(metrics_);
   register_service_routes();
   register_feature_routes();
   register_job_handlers();
@@ -309,8 +370,8 @@ Response App::handle(Request& req) {
   req.request_id = req.header("x-request-id");
   if (!sane_request_id(req.request_id)) {
     char buf[32];
-    std::snprintf(buf, sizeof buf, "%08llx", static_cast<unsigned long long>(++request_counter_));
-    req.request_id = buf;
+    std::snprintf(buf, sizeof buf, "-%06llx", static_cast<unsigned long long>(++request_counter_));
+    req.request_id = request_id_prefix_ + buf;
   }
   std::string route_name = "unmatched";
   std::string log_detail;
@@ -356,7 +417,10 @@ Response App::handle(Request& req) {
                                    " role; the token has " + role_name(req.role));
         }
       }
-      if (allowed) res = m.route->handler(req);
+      if (allowed) {
+        const Metrics::InFlight flight(metrics_, route_name);
+        res = m.route->handler(req);
+      }
     }
   } catch (...) {
     res = error_response_for_exception(std::current_exception(), &log_detail);
@@ -365,12 +429,17 @@ Response App::handle(Request& req) {
   res.headers.emplace_back("X-Content-Type-Options", "nosniff");  // answers are what their type says
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   metrics_.observe_request(route_name, req.method, res.status, ms);
-  nlohmann::json fields = {{"request_id", req.request_id}, {"method", req.method}, {"path", req.path},
-                           {"route", route_name}, {"status", res.status}, {"ms", ms},
-                           {"bytes_in", req.body.size()}, {"bytes_out", res.body.size()},
-                           {"remote", req.remote_addr}, {"actor", req.actor}};
-  if (!log_detail.empty()) fields["detail"] = log_detail;
-  log(res.status >= 500 && res.status != 503 ? LogLevel::kError : LogLevel::kInfo, "request", std::move(fields));
+  // The access log (--access-log): every error, and all or 1 in N successes.
+  const auto level = res.status >= 500 && res.status != 503 ? LogLevel::kError : LogLevel::kInfo;
+  if (const auto weight = access_log_weight(res.status); weight > 0 && log_enabled(level)) {
+    nlohmann::json fields = {{"request_id", req.request_id}, {"method", req.method}, {"path", req.path},
+                             {"route", route_name}, {"status", res.status}, {"ms", ms},
+                             {"bytes_in", req.body.size()}, {"bytes_out", res.body.size()},
+                             {"remote", req.remote_addr}, {"actor", req.actor}};
+    if (weight > 1) fields["sample"] = weight;  // this line stands for `weight` successful requests
+    if (!log_detail.empty()) fields["detail"] = log_detail;
+    log(level, "request", std::move(fields));
+  }
   return res;
 }
 

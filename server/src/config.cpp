@@ -143,6 +143,26 @@ const std::vector<Option>& options() {
                    return "";
                  },
                  [](const ServerConfig& c) { return std::string(log_level_name(c.log_level)); }});
+    t.push_back({{"--access-log", "OLIVIA_ACCESS_LOG", "all|errors|sample:N", "",
+                  "which requests get a \"request\" log line: all, errors (status >= 400) or sample:N (every "
+                  "error and 1 in N successful requests; its line carries \"sample\": N)"},
+                 [](ServerConfig& c, const std::string& v) -> std::string {
+                   if (v == "all") {
+                     c.access_log = {AccessLog::Mode::kAll, 1};
+                   } else if (v == "errors") {
+                     c.access_log = {AccessLog::Mode::kErrors, 1};
+                   } else if (v.rfind("sample:", 0) == 0) {
+                     int n = 0;
+                     if (auto err = parse_number(v.substr(7), n, 1, 1'000'000'000); !err.empty()) {
+                       return "sample:N: " + err;
+                     }
+                     c.access_log = {AccessLog::Mode::kSample, n};
+                   } else {
+                     return "'" + v + "' is not all, errors or sample:N";
+                   }
+                   return "";
+                 },
+                 [](const ServerConfig& c) { return access_log_name(c.access_log); }});
     t.push_back(number<std::int64_t>("--max-body-bytes", "OLIVIA_MAX_BODY_BYTES",
                                      "largest request body accepted (413 past it)",
                                      &ServerConfig::max_body_bytes, 1024, std::int64_t(1) << 32));
@@ -252,6 +272,15 @@ const char* log_level_name(LogLevel l) {
   return "info";
 }
 
+std::string access_log_name(const AccessLog& a) {
+  switch (a.mode) {
+    case AccessLog::Mode::kAll: return "all";
+    case AccessLog::Mode::kErrors: return "errors";
+    case AccessLog::Mode::kSample: return "sample:" + std::to_string(a.every);
+  }
+  return "all";
+}
+
 bool ServerConfig::loopback() const {
   return host == "127.0.0.1" || host == "localhost" || host == "::1" ||
          host.rfind("127.", 0) == 0;
@@ -359,6 +388,7 @@ std::string help_text() {
   for (const auto& o : option_table()) {
     std::string lhs = o.flag + " " + o.metavar;
     os << "  " << lhs;
+    if (lhs.size() >= 26) os << "\n" << std::string(28, ' ');  // a long flag: its help on the next line
     for (std::size_t i = lhs.size(); i < 26; ++i) os << ' ';
     os << o.help << "\n";
     os << "                            [env " << o.env << "; default "

@@ -83,6 +83,24 @@ TEST(Config, EveryOptionIsDeclaredOnceAndInTheHelp) {
   }
 }
 
+TEST(Config, AccessLogIsAllErrorsOrSampleN) {
+  auto d = parse_config({}, {});
+  EXPECT_EQ(d.config.access_log.mode, AccessLog::Mode::kSample);
+  EXPECT_EQ(d.config.access_log.every, 100);
+  EXPECT_EQ(access_log_name(d.config.access_log), "sample:100");
+  for (const std::string v : {"all", "errors", "sample:1", "sample:7"}) {
+    auto r = parse_config({"--access-log", v}, {});
+    ASSERT_TRUE(r.errors.empty()) << v << ": " << ::testing::PrintToString(r.errors);
+    EXPECT_EQ(access_log_name(r.config.access_log), v);
+  }
+  EXPECT_EQ(parse_config({}, {{"OLIVIA_ACCESS_LOG", "errors"}}).config.access_log.mode, AccessLog::Mode::kErrors);
+  for (const std::string v : {"sample:0", "sample:", "sample:x", "sample:-3", "some", "ALL", ""}) {
+    auto r = parse_config({"--access-log", v}, {});
+    ASSERT_EQ(r.errors.size(), 1u) << v;
+    EXPECT_EQ(r.errors[0].rfind("--access-log: ", 0), 0u) << r.errors[0];
+  }
+}
+
 TEST(Config, HelpIsNotAnError) {
   auto r = parse_config({"--help"}, {});
   EXPECT_TRUE(r.help);

@@ -40,7 +40,7 @@ struct Daemon {
     proc = std::make_unique<ChildProcess>(
         oliviad(), std::vector<std::string>{"--listen", "127.0.0.1:0", "--data", (dir / "var").string(), "--tokens",
                                             (dir / "tokens").string(),
-                                            "--log-level", "debug"});
+                                            "--log-level", "debug", "--access-log", "all"});
     const auto line = proc->wait_for_line("\"listening\"", std::chrono::seconds(30));
     if (line.empty()) throw std::runtime_error("oliviad did not start: " + proc->output());
     port = json::parse(line)["port"];

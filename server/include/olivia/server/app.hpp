@@ -1,7 +1,7 @@
 // The daemon's application object: the store, auth, metrics, the model slot and
 // the routes. handle() is the whole request path below the HTTP layer: request id,
 // routing (404/405), authentication and roles, the handler, error mapping, metrics
-// and one JSON log line. It never throws.
+// and the access log line (--access-log). It never throws.
 #pragma once
 
 #include <atomic>
@@ -169,6 +169,7 @@ class App {
   Router router_;
   ModelSlot model_;
   std::atomic<bool> draining_{false};
+  const std::string request_id_prefix_;  // random, drawn at start-up
   std::atomic<std::uint64_t> request_counter_{0};
   mutable std::mutex state_mu_;
   std::string model_error_ = "model not loaded yet";

@@ -11,6 +11,14 @@ namespace olivia::server {
 
 enum class LogLevel { kDebug, kInfo, kWarn, kError };
 
+// Which requests get their one-line "request" log entry (--access-log): all of them,
+// only errors (status >= 400), or every error and 1 successful request in `every`.
+struct AccessLog {
+  enum class Mode { kAll, kErrors, kSample };
+  Mode mode = Mode::kSample;
+  int every = 100;  // kSample: 1 in N successful requests (the 1st, the N+1th, ...)
+};
+
 struct ServerConfig {
   // Where and how to listen.
   std::string host = "127.0.0.1";
@@ -31,6 +39,7 @@ struct ServerConfig {
   std::string tokens_file;           // optional file of "role name token" lines
   std::string web_dir;               // the operator console's files; empty = the source tree's web/
   LogLevel log_level = LogLevel::kInfo;
+  AccessLog access_log;          // default sample:100 (at 450 plans/s, all: ~9 GB of log a day)
   // Limits (past them: 413 or 400, never a crash).
   std::int64_t max_body_bytes = 16 << 20;
   std::int64_t max_image_pixels = 16'000'000;
@@ -94,5 +103,6 @@ std::vector<std::string> validate(const ServerConfig& c);
 
 std::string help_text();  // the option table formatted for --help
 const char* log_level_name(LogLevel l);
+std::string access_log_name(const AccessLog& a);  // "all", "errors", "sample:N"
 
 }  // namespace olivia::server
