@@ -1,6 +1,6 @@
 // The console shell: token and role, the readiness pill, and hash routing between
 // the views (#/buffer, #/buffer/12, #/captions, #/jobs, #/jobs/7, #/models, #/plan).
-import { ApiError, getOperatorName, getToken, hasRoute, loadSpec, request, routeRole, setOperatorName, setToken } from './api.js';
+import { ApiError, getJson, getOperatorName, getToken, hasRoute, loadSpec, roleRank, setOperatorName, setToken } from './api.js';
 import { errorText, notify, regateAll, setCurrentRole, showError } from './ui.js';
 import * as buffer from './view-buffer.js';
 import * as captions from './view-captions.js';
@@ -12,32 +12,31 @@ const views = { buffer, captions, jobs, models, plan };
 let cleanup = null;
 let role = 'operator';
 
-// What the token may do: one call to an operator route tells it (200: operator or
-// higher; 403 names the token's role; 401: no valid token).
+// What the token may do: the daemon says (GET /v1/whoami: the role and the token's
+// name, or the implicit role of a daemon without tokens; 401: no valid token).
 async function detectRole() {
   const status = document.getElementById('token-status');
   const button = document.getElementById('token-button');
-  const probe = ['/v1/jobs', '/v1/images', '/v1/captions'].find(
-    (p) => hasRoute('GET', p) && routeRole('GET', p) === 'operator');
   let label;
-  if (!probe) {
+  if (!hasRoute('GET', '/v1/whoami')) {
     role = 'operator';
     label = getToken() ? 'set (role not checked)' : 'none';
-    status.textContent = 'This daemon serves no operator route yet, so the token\'s role cannot be checked.';
+    status.textContent = 'This daemon does not serve /v1/whoami, so the token\'s role cannot be checked.';
   } else {
     try {
-      await request('GET', probe, { query: { limit: 1 } });
-      role = 'operator';
-      label = getToken() ? 'operator' : 'none needed (local)';
-      status.textContent = getToken() ? 'The token may curate, run jobs and activate models.'
-        : 'No token: this daemon runs without tokens (loopback development), every action is allowed.';
+      const me = await getJson('/v1/whoami');
+      role = me.role || 'none';
+      if (me.auth === 'none') {
+        label = 'none needed (local)';
+        status.textContent = 'No token: this daemon runs without tokens (loopback development), every action is allowed.';
+      } else {
+        label = `${role} (${me.token})`;
+        status.textContent = roleRank(role) >= roleRank('operator')
+          ? `The ${role} token "${me.token}" may curate, run jobs and activate models.`
+          : `A ${role} token ("${me.token}"): curation, jobs and activation are hidden or disabled.`;
+      }
     } catch (e) {
-      if (e instanceof ApiError && e.status === 403) {
-        const m = /the token has (\w+)/.exec(e.message);
-        role = m ? m[1] : 'robot';
-        label = role;
-        status.textContent = `A ${role} token: curation, jobs and activation are hidden or disabled.`;
-      } else if (e instanceof ApiError && e.status === 401) {
+      if (e instanceof ApiError && e.status === 401) {
         role = 'none';
         label = getToken() ? 'rejected' : 'missing';
         status.textContent = getToken() ? 'The daemon does not know this token (401).'
@@ -60,7 +59,12 @@ async function pollReady() {
   try {
     const res = await fetch('/readyz');
     const j = await res.json().catch(() => ({}));
-    if (res.ok) {
+    if (res.ok && j.store === 'full') {
+      // Plans go on; uploads and captions answer 507 until space is freed.
+      pill.textContent = `ready · model ${j.model_version || '?'} · disk full`;
+      pill.className = 'pill pill-warn';
+      pill.title = j.store_message || 'the data directory is full: writes fail until space is freed';
+    } else if (res.ok) {
       pill.textContent = `ready · model ${j.model_version || '?'}`;
       pill.className = 'pill pill-ok';
       pill.title = '';

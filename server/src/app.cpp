@@ -149,6 +149,15 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
     return std::vector<std::pair<std::string, double>>{
         {std::string("version=\"") + kVersion + "\",commit=\"" + kGitCommit + "\"", 1}};
   });
+  metrics_.add_gauge("olivia_data_free_bytes",
+                     "Bytes free for the daemon on the file system of the data directory (statvfs f_bavail).", [this] {
+    std::vector<std::pair<std::string, double>> v;
+    if (const auto n = store::free_bytes(config_.data_dir)) v.emplace_back("", static_cast<double>(*n));
+    return v;
+  });
+  metrics_.add_gauge("olivia_store_full",
+                     "1 while the data directory's file system refuses writes for want of space (writes answer 507).",
+                     [this] { return std::vector<std::pair<std::string, double>>{{"", storage_state().full() ? 1.0 : 0.0}}; });
   metrics_.add_gauge("olivia_ready", "1 when /readyz answers 200.", [this] {
     return std::vector<std::pair<std::string, double>>{{"", not_ready_reason().empty() ? 1.0 : 0.0}};
   });
@@ -336,16 +345,17 @@ void App::wait_model_load() {
   if (loader_.joinable()) loader_.join();
 }
 
-std::string App::storage_problem() {
-  // Probed at most once every 5 s: /readyz may be polled often.
+store::WriteProbe App::storage_state() {
+  // /readyz and /metrics may be polled often: probed at most every 5 s while writes work,
+  // every second while they fail (so recovery shows soon after space is freed).
   const auto now = std::chrono::steady_clock::now();
   std::lock_guard lock(state_mu_);
-  if (now - storage_checked_at_ > std::chrono::seconds(5)) {
-    const auto why = blobs_->probe_writable();
-    storage_problem_ = why.empty() ? "" : "blob store not writable (uploads and buffered frames would fail): " + why;
+  const auto every = storage_probe_.ok() ? std::chrono::seconds(5) : std::chrono::seconds(1);
+  if (now - storage_checked_at_ > every) {
+    storage_probe_ = store::probe_write(fs::path(config_.data_dir) / "blobs");
     storage_checked_at_ = now;
   }
-  return storage_problem_;
+  return storage_probe_;
 }
 
 std::string App::not_ready_reason() const {
@@ -422,6 +432,15 @@ Response App::handle(Request& req) {
         res = m.route->handler(req);
       }
     }
+  } catch (const store::StorageFullError& e) {
+    // A full disk is the operator's to fix, not a bug: 507 naming the data directory; the
+    // log line carries the OS error. Nothing is remembered: the next write simply tries.
+    res = error_response(507, "insufficient_storage",
+                         "the data directory " + config_.data_dir +
+                             " is full: nothing was stored; writes resume once space is freed there");
+    log_detail = e.what();
+    std::lock_guard lock(state_mu_);
+    storage_checked_at_ = {};  // /readyz and /metrics probe again at their next call
   } catch (...) {
     res = error_response_for_exception(std::current_exception(), &log_detail);
   }
@@ -449,13 +468,21 @@ void App::register_service_routes() {
                }});
   router_.add({"GET", "/readyz", Role::kNone, "readyz", [this](Request&) {
                  auto reason = not_ready_reason();
-                 if (reason.empty()) reason = storage_problem();
-                 if (!reason.empty()) {
-                   auto r = error_response(503, "overloaded", reason);
-                   return r;
+                 const auto store = storage_state();
+                 if (reason.empty() && !store.ok() && !store.full()) {
+                   reason = "blob store not writable (uploads and buffered frames would fail): " + store.message;
                  }
+                 if (!reason.empty()) return error_response(503, "overloaded", reason);
+                 // A full disk degrades the store, not planning: still ready (SECURITY.md,
+                 // "Operations"), with the condition named for the operator.
                  auto m = model_.get();
-                 return Response::json({{"status", "ready"}, {"model_version", m->version}});
+                 nlohmann::json j = {{"status", "ready"}, {"model_version", m->version},
+                                     {"store", store.full() ? "full" : "ok"}};
+                 if (store.full()) {
+                   j["store_message"] = "the data directory " + config_.data_dir + " is full (" + store.message +
+                                        "): writes answer 507 until space is freed";
+                 }
+                 return Response::json(j);
                }});
   router_.add({"GET", "/metrics", Role::kNone, "metrics", [this](Request&) {
                  return Response::text(metrics_.render(), "text/plain; version=0.0.4; charset=utf-8");

@@ -87,6 +87,7 @@ static const char* type_for_status(int status) {
     case 421: return "misdirected_request";
     case 429: return "overloaded";
     case 503: return "overloaded";
+    case 507: return "insufficient_storage";
     default: return status >= 500 ? "internal" : "invalid_request";
   }
 }

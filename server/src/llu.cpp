@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <fstream>
 #include <numeric>
 #include <optional>
@@ -18,6 +19,7 @@
 #include "olivia/model/safetensors.hpp"
 #include "olivia/server/app.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/store/storage.hpp"
 
 namespace olivia::server {
 
@@ -140,7 +142,8 @@ fs::path write_version(App& app, const ServingModel& parent, model::ClipModel& c
   {
     std::ofstream out(tmp / "card.json");
     out << card.dump(2) << "\n";
-    if (!out) throw Error(ErrorKind::kIo, "cannot write card.json");
+    out.flush();
+    if (!out) store::throw_write_error("cannot write " + (tmp / "card.json").string(), errno);
   }
   for (const auto& e : fs::directory_iterator(tmp)) fsync_file(e.path());
   store::fsync_directory(tmp);

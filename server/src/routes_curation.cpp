@@ -269,6 +269,11 @@ Response import_captions(App& app, Request& req) {
         ++created;
         changed.push_back(rec.id);
       }
+    } catch (const store::StorageFullError&) {
+      // A full disk fails every later line too: the whole import answers 507 (App::handle).
+      // The lines before it are stored; the import is idempotent, so it can be sent again.
+      app.captions_changed(changed);
+      throw;
     } catch (const Error& e) {
       auto er = error_response(e.kind(), e.what());
       r["ok"] = false;

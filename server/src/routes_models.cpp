@@ -1,4 +1,5 @@
-// Model versions (robot reads, operator activates), API tokens (admin), audit log.
+// Model versions (robot reads, operator activates), API tokens (admin), audit log, and
+// who the caller is (any authenticated caller).
 #include "inputs.hpp"
 #include "routes.hpp"
 
@@ -86,6 +87,16 @@ Response revoke_token(App& app, Request& req) {
   return Response::json({{"revoked", name}});
 }
 
+// The caller's role and token name, as App::handle resolved them: a client (the console)
+// asks instead of guessing from a 403's wording. Without tokens (loopback development) the
+// implicit role every caller gets, and no token name.
+Response who_am_i(App& app, Request& req) {
+  const bool tokens = app.auth().enabled();
+  return Response::json({{"role", role_name(req.role)},
+                         {"token", tokens ? nlohmann::json(req.actor) : nlohmann::json()},
+                         {"auth", tokens ? "tokens" : "none"}});
+}
+
 Response list_audit(App& app, Request& req) {
   const auto p = page_from(req, app.config().max_list_limit);
   auto items = app.db().read([&](store::Connection& c) { return store::list_audit(c, one_more(p)); });
@@ -112,6 +123,7 @@ void register_admin_routes(App& app) {
   add("POST", "/v1/tokens", Role::kAdmin, "tokens_create", create_token);
   add("DELETE", "/v1/tokens/{name}", Role::kAdmin, "token_revoke", revoke_token);
   add("GET", "/v1/audit", Role::kOperator, "audit_list", list_audit);
+  add("GET", "/v1/whoami", Role::kRobot, "whoami", who_am_i);
 }
 
 void App::register_feature_routes() {

@@ -1,5 +1,6 @@
 // Image blobs as files keyed by sha256, written durably (temp, fsync, rename).
 #include <fcntl.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -8,10 +9,19 @@
 #include <sstream>
 
 #include "olivia/store/records.hpp"
+#include "olivia/store/storage.hpp"
 
 namespace olivia::store {
 
 namespace fs = std::filesystem;
+
+bool storage_full_errno(int err) noexcept { return err == ENOSPC || err == EDQUOT; }
+
+void throw_write_error(const std::string& what, int err) {
+  const std::string msg = what + ": " + std::strerror(err);
+  if (storage_full_errno(err)) throw StorageFullError(msg, err);
+  throw StoreError(ErrorKind::kIo, msg);
+}
 
 void fsync_directory(const fs::path& dir) {
   int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
@@ -23,24 +33,25 @@ void fsync_directory(const fs::path& dir) {
 void write_file_durably(const fs::path& path, const std::string& bytes) {
   const fs::path tmp = path.string() + ".tmp";
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw StoreError(ErrorKind::kIo, "cannot create " + tmp.string());
+  if (fd < 0) throw_write_error("cannot create " + tmp.string(), errno);
+  // On failure the partial temp file goes: on a full disk it holds the space others need.
+  auto fail = [&](const std::string& what, int err) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw_write_error(what + " " + tmp.string(), err);
+  };
   std::size_t off = 0;
   while (off < bytes.size()) {
     ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
-    if (n <= 0) {
-      ::close(fd);
-      throw StoreError(ErrorKind::kIo, "cannot write " + tmp.string());
-    }
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail("cannot write", n < 0 ? errno : ENOSPC);  // 0 bytes written: no room
     off += static_cast<std::size_t>(n);
   }
-  if (::fsync(fd) != 0) {
-    ::close(fd);
-    throw StoreError(ErrorKind::kIo, "cannot fsync " + tmp.string());
-  }
+  if (::fsync(fd) != 0) fail("cannot fsync", errno);
   ::close(fd);
   std::error_code ec;
   fs::rename(tmp, path, ec);
-  if (ec) throw StoreError(ErrorKind::kIo, "cannot rename " + tmp.string() + ": " + ec.message());
+  if (ec) throw_write_error("cannot rename " + tmp.string(), ec.value());
   fsync_directory(path.parent_path());
 }
 
@@ -62,7 +73,8 @@ void BlobStore::put(const std::string& sha, const std::string& bytes) const {
   const auto p = path_for(sha);
   std::error_code ec;
   if (fs::is_regular_file(p, ec) && static_cast<std::size_t>(fs::file_size(p, ec)) == bytes.size()) return;
-  fs::create_directories(p.parent_path());
+  fs::create_directories(p.parent_path(), ec);
+  if (ec) throw_write_error("cannot create " + p.parent_path().string(), ec.value());
   write_file_durably(p, bytes);
 }
 
@@ -89,14 +101,27 @@ std::vector<float> blob_to_floats(const std::string& b) {
   return v;
 }
 
-std::string BlobStore::probe_writable() const {
-  const fs::path probe = root_ / (".probe-" + std::to_string(::getpid()));
+WriteProbe probe_write(const fs::path& dir) {
+  const fs::path probe = dir / (".probe-" + std::to_string(::getpid()));
   const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return "cannot create files in " + root_.string() + ": " + std::strerror(errno);
-  const bool wrote = ::write(fd, "x", 1) == 1;
+  if (fd < 0) {
+    const int err = errno;
+    return {err, "cannot create files in " + dir.string() + ": " + std::strerror(err)};
+  }
+  const ssize_t n = ::write(fd, "x", 1);
+  const int err = n == 1 ? 0 : n < 0 ? errno : ENOSPC;
   ::close(fd);
   ::unlink(probe.c_str());
-  return wrote ? "" : "cannot write to " + root_.string() + ": " + std::strerror(errno);
+  if (err == 0) return {};
+  return {err, "cannot write to " + dir.string() + ": " + std::strerror(err)};
 }
+
+std::optional<std::uint64_t> free_bytes(const fs::path& dir) {
+  struct statvfs s {};
+  if (::statvfs(dir.c_str(), &s) != 0) return std::nullopt;
+  return static_cast<std::uint64_t>(s.f_bavail) * static_cast<std::uint64_t>(s.f_frsize);
+}
+
+std::string BlobStore::probe_writable() const { return probe_write(root_).message; }
 
 }  // namespace olivia::store

@@ -2,19 +2,35 @@
 
 #include <sqlite3.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <thread>
+
+#include "olivia/store/storage.hpp"
 
 namespace olivia::store {
 
 namespace {
-[[noreturn]] void fail(sqlite3* db, int rc, std::string_view what) {
+// `errno_of`: the connection whose last OS error explains rc when `db` is not given
+// (exec has the message already).
+[[noreturn]] void fail(sqlite3* db, int rc, std::string_view what, sqlite3* errno_of = nullptr) {
   const int base = rc & 0xff;
   ErrorKind kind = ErrorKind::kIo;
   if (base == SQLITE_CORRUPT || base == SQLITE_NOTADB) kind = ErrorKind::kCorrupt;
   if (base == SQLITE_CONSTRAINT) kind = ErrorKind::kConflict;
   if (base == SQLITE_BUSY || base == SQLITE_LOCKED) kind = ErrorKind::kUnavailable;
-  std::string msg = std::string(what) + ": " + (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
+  const std::string detail = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+  std::string msg = what == detail ? detail : std::string(what) + ": " + detail;
+  // The OS error behind an I/O failure (SQLite keeps the errno of its last system call,
+  // except for a short write, which it reports as SQLITE_FULL with errno cleared: the
+  // file system had no room, ENOSPC).
+  sqlite3* const src = db ? db : errno_of;
+  int os = src && (base == SQLITE_IOERR || base == SQLITE_FULL || base == SQLITE_CANTOPEN)
+               ? sqlite3_system_errno(src) : 0;
+  if (base == SQLITE_FULL && os == 0) os = ENOSPC;
+  if (os != 0) msg += std::string(" (") + std::strerror(os) + ")";
+  if (base == SQLITE_FULL || storage_full_errno(os)) throw StorageFullError(msg, os);
   throw StoreError(kind, msg);
 }
 }  // namespace
@@ -129,7 +145,7 @@ void Connection::exec(std::string_view sql) {
   if (rc != SQLITE_OK) {
     std::string msg = err ? err : sqlite3_errstr(rc);
     sqlite3_free(err);
-    fail(nullptr, rc, msg);
+    fail(nullptr, rc, msg, db_);
   }
 }
 

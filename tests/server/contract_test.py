@@ -679,6 +679,12 @@ def exercise(c, spec_text):
     c.call("DELETE", "/v1/tokens/contract-extra", 200)
     c.call("DELETE", "/v1/tokens/contract-extra", 404)
     c.call("GET", "/v1/audit", 200, token=op)
+    # Who the caller is: each role's token is named back with its role.
+    for role in ("robot", "operator", "admin"):
+        _, me, _ = c.call("GET", "/v1/whoami", 200, token=role)
+        if me != {"role": role, "token": f"contract-{role}", "auth": "tokens"}:
+            c.v.add("GET /v1/whoami", f"the {role} token was answered {me}")
+    c.call("GET", "/v1/whoami", 401, token="olv_" + "0123456789abcdef" * 3)
     c.call("GET", "/v1/audit?limit=2", 200, token=op)
     c.call("GET", "/v1/audit?limit=abc", 400, token=op)
     c.call("DELETE", f"/v1/images/{spare_id}", 200, token=op)

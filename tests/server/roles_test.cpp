@@ -44,6 +44,7 @@ const std::map<std::pair<std::string, std::string>, Role> kExpected = {
     {{"POST", "/v1/jobs/{id}/cancel"}, Role::kOperator},
     {{"POST", "/v1/models/{version}/activate"}, Role::kOperator},
     {{"GET", "/v1/audit"}, Role::kOperator},
+    {{"GET", "/v1/whoami"}, Role::kRobot},
     {{"GET", "/v1/tokens"}, Role::kAdmin},
     {{"POST", "/v1/tokens"}, Role::kAdmin},
     {{"DELETE", "/v1/tokens/{name}"}, Role::kAdmin},

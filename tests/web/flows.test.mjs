@@ -39,7 +39,8 @@ test('a robot token sees operator actions disabled, and a 403 is explained', asy
     await page.olivia.allowing(/status of 403/, async () => {
       await gotoView(page, daemon, '#/jobs');
       await page.waitForSelector('#trigger-update');
-      assert.match(await page.textContent('#token-button'), /robot/);
+      // The role and the token's name come from GET /v1/whoami, not from a 403's wording.
+      assert.match(await page.textContent('#token-button'), /robot \(jackal-3\)/);
       assert.equal(await page.isDisabled('#trigger-update'), true);
       assert.match(await page.getAttribute('#trigger-update', 'title'), /needs the operator role/);
       assert.match(await page.textContent('main'), /needs the operator role/);

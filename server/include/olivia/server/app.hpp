@@ -23,6 +23,7 @@
 #include "olivia/server/metrics.hpp"
 #include "olivia/store/database.hpp"
 #include "olivia/store/records.hpp"
+#include "olivia/store/storage.hpp"
 
 namespace olivia::server {
 
@@ -107,9 +108,12 @@ class App {
 
   // Why /readyz is 503, or "" when ready.
   std::string not_ready_reason() const;
-  // "" when the blob store takes writes (probed at most every 5 s), else why not; /readyz
-  // reports it, plans do not wait for it.
-  std::string storage_problem();
+  // Whether the blob store takes writes now: a one-byte write into it, probed at most
+  // every 5 s (every second while it fails, and at once after a write answered 507).
+  // full() (ENOSPC, EDQUOT): /readyz stays 200 with "store": "full", plans go on, writes
+  // answer 507 until space is back; any other failure (a read-only mount, permissions):
+  // /readyz answers 503. Plans never wait for it; nothing is sticky.
+  store::WriteProbe storage_state();
 
   const ServerConfig& config() const { return config_; }
   const Router& router() const { return router_; }
@@ -173,7 +177,7 @@ class App {
   std::atomic<std::uint64_t> request_counter_{0};
   mutable std::mutex state_mu_;
   std::string model_error_ = "model not loaded yet";
-  std::string storage_problem_;
+  store::WriteProbe storage_probe_;
   std::chrono::steady_clock::time_point storage_checked_at_{};
   std::thread loader_;
 };
