@@ -7,7 +7,6 @@
 
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -139,16 +138,25 @@ TEST(AccessLog, ErrorsModeLogsOnlyErrorsAndAllModeEverything) {
   }
 }
 
+// 16 lower-case hex digits, '-', at least 6 decimal-or-hex digits (std::regex is avoided:
+// GCC 12 warns inside <regex> under the asan preset).
+bool request_id_shaped(const std::string& id) {
+  auto hex = [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'); };
+  if (id.size() < 23 || id[16] != '-') return false;
+  for (std::size_t i = 0; i < id.size(); ++i)
+    if (i != 16 && !hex(id[i])) return false;
+  return true;
+}
+
 TEST(RequestIds, DifferAcrossRestartsAndMatchTheLog) {
   olivia::test::TempDir dir("olivia-log");
-  const std::regex shape("[0-9a-f]{16}-[0-9a-f]{6,}");
   std::vector<std::string> firsts;
   for (int run = 0; run < 2; ++run) {
     Daemon d(dir / "var", {"--access-log", "all"});
     const auto a = d.get("/healthz"), b = d.get("/healthz");
     const auto ida = a->get_header_value("X-Request-Id"), idb = b->get_header_value("X-Request-Id");
-    EXPECT_TRUE(std::regex_match(ida, shape)) << ida;
-    EXPECT_TRUE(std::regex_match(idb, shape)) << idb;
+    EXPECT_TRUE(request_id_shaped(ida)) << ida;
+    EXPECT_TRUE(request_id_shaped(idb)) << idb;
     EXPECT_NE(ida, idb);
     EXPECT_EQ(ida.substr(0, 16), idb.substr(0, 16)) << "one prefix per run";
     // A client's own (sane) id is kept, so a trace spans the robot and the daemon.
