@@ -1,5 +1,7 @@
 // The oliviad executable itself: --help, bad configuration, graceful SIGTERM.
 #include <gtest/gtest.h>
+
+#include <thread>
 #include <httplib.h>
 #include <signal.h>
 
@@ -59,6 +61,13 @@ TEST(Daemon, SigtermDrainsAndExitsZero) {
   auto j = nlohmann::json::parse(req);
   EXPECT_EQ(j["path"], "/healthz");
   EXPECT_EQ(j["status"], 200);
+  // Drain a ready daemon: shutdown joins a model load still in progress (the bundled
+  // model's bank of 256 captions takes 20-35 s to embed under ASan on 2 cores).
+  for (int i = 0; i < 1800; ++i) {
+    auto r = c.Get("/readyz");
+    if (r && r->status == 200) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
   p.signal(SIGTERM);
   EXPECT_EQ(p.wait(std::chrono::seconds(10)), 0) << p.output();
   EXPECT_NE(p.output().find("\"stopped\""), std::string::npos);
