@@ -301,7 +301,8 @@ TEST(Metrics, PlansInFlightCountsRequestsOfThePlanRouteBeingHandled) {
                      }});
   auto in_flight = [&] {
     auto r = f.client().Get("/metrics");
-    const auto* s = parse_exposition(r->body).find("olivia_plans_in_flight");
+    const auto exposition = parse_exposition(r->body);  // find() points into it: keep it alive
+    const auto* s = exposition.find("olivia_plans_in_flight");
     return s ? s->value : -1.0;
   };
   EXPECT_EQ(in_flight(), 0.0);
