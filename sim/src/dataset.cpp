@@ -36,6 +36,16 @@ std::uint64_t split_offset(DatasetSplit s) {
   }
 }
 
+// One candidate frame: the scene now, labelled with the expert's plan from it.
+EpisodeFrame labelled_frame(const World& world, const ExpertPlan& plan) {
+  EpisodeFrame f;
+  f.scene = world.scene();
+  f.expert = plan.trajectory;
+  f.action = plan.action;
+  f.goal = goal_in_robot_frame(world.scene().robot.pose, world.scene().goal, world.info().route);
+  return f;
+}
+
 // K frames evenly spread over an episode's candidates, numbered 0..K-1.
 std::vector<EpisodeFrame> keep_evenly(std::vector<EpisodeFrame> candidates, int frames_per_episode) {
   std::vector<EpisodeFrame> out;
@@ -216,12 +226,7 @@ std::vector<EpisodeFrame> rollout_episode(const std::string& family, std::uint64
     const Vec2 pos{robot.pose.x, robot.pose.y};
     if ((world.scene().goal - pos).norm() < tol) break;
     const ExpertPlan plan = expert_plan(world, ecfg, have_prev ? &prev : nullptr);
-    EpisodeFrame f;
-    f.scene = world.scene();
-    f.expert = plan.trajectory;
-    f.action = plan.action;
-    f.goal = goal_in_robot_frame(robot.pose, world.scene().goal, world.info().route);
-    candidates.push_back(std::move(f));
+    candidates.push_back(labelled_frame(world, plan));
     // The robot tracks the plan exactly, pose by pose, between world steps.
     for (int k = 1; k <= substeps; ++k) {
       const double t = static_cast<double>(k) / substeps;  // fraction of the first interval
@@ -285,15 +290,9 @@ std::vector<EpisodeFrame> rollout_episode_driven(const std::string& family, std:
     ++next_label;
     const Robot& robot = world.scene().robot;
     if ((world.scene().goal - Vec2(robot.pose.x, robot.pose.y)).norm() < world.info().goal_tolerance) return;
-    const ExpertPlan plan = expert_plan(world, ecfg, have_prev ? &prev : nullptr);
-    prev = plan;
+    prev = expert_plan(world, ecfg, have_prev ? &prev : nullptr);
     have_prev = true;
-    EpisodeFrame f;
-    f.scene = world.scene();
-    f.expert = plan.trajectory;
-    f.action = plan.action;
-    f.goal = goal_in_robot_frame(robot.pose, world.scene().goal, world.info().route);
-    candidates.push_back(std::move(f));
+    candidates.push_back(labelled_frame(world, prev));
   });
   return keep_evenly(std::move(candidates), frames_per_episode);
 }
