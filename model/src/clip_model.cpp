@@ -139,11 +139,12 @@ std::shared_ptr<ClipModel> ClipModel::random(const ClipConfig& c, uint64_t seed)
   return m;
 }
 
-std::shared_ptr<ClipModel> ClipModel::load(const std::filesystem::path& dir) {
+std::shared_ptr<ClipModel> ClipModel::load(const std::filesystem::path& dir, int stretch_to) {
   const auto f = SafetensorsFile::load(dir / "model.safetensors");
   ClipConfig c = ClipConfig::from_weights(f);
   const int file_ctx = c.context_length;
-  int target_ctx = file_ctx == 77 ? 248 : file_ctx;
+  int target_ctx = file_ctx;  // a checkpoint runs at the context it has
+  std::string asked_by;
   const auto cfg_path = dir / "config.json";
   if (std::filesystem::exists(cfg_path)) {
     std::ifstream in(cfg_path);
@@ -158,6 +159,11 @@ std::shared_ptr<ClipModel> ClipModel::load(const std::filesystem::path& dir) {
     c.text_heads = cj.value("text_heads", c.text_heads);
     c.pos_keep = cj.value("pos_keep", c.pos_keep);
     target_ctx = cj.value("context_length", target_ctx);
+    if (target_ctx != file_ctx) asked_by = "config.json";
+  }
+  if (stretch_to > 0) {
+    target_ctx = stretch_to;
+    asked_by = "the caller";
   }
   c.context_length = target_ctx;
   c.pos_keep = std::min(c.pos_keep, c.context_length);  // a short plain-CLIP table
@@ -177,7 +183,10 @@ std::shared_ptr<ClipModel> ClipModel::load(const std::filesystem::path& dir) {
                            " positions; cannot stretch to " + std::to_string(target_ctx));
     m->text.positional_embedding.value = stretch_positional_embedding(pos.value, c.pos_keep);
     m->text.positional_embedding_res.value = m->text.positional_embedding.value;
+    m->positions_note_ = std::to_string(file_ctx) + " positions stretched to " + std::to_string(target_ctx) +
+                         " (Long-CLIP, first " + std::to_string(c.pos_keep) + " kept; asked by " + asked_by + ")";
   } else {
+    m->positions_note_ = std::to_string(file_ctx) + " positions as stored";
     m->text.positional_embedding.value = pos.value;
     if (f.contains("positional_embedding_res"))
       f.read_into("positional_embedding_res", m->text.positional_embedding_res);

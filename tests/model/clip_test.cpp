@@ -110,7 +110,7 @@ TEST(LongClip, StretchKeeps20AndInterpolatesX4) {
   EXPECT_LT((s.row(247) - (pos.row(76) + 0.75f * (pos.row(76) - pos.row(75)))).cwiseAbs().maxCoeff(), 1e-6);
 }
 
-TEST(ClipModel, SaveLoadRoundTripAndStretchOf77Positions) {
+TEST(ClipModel, SaveLoadRoundTripPlainClipAt77AndStretchOnRequest) {
   olivia::test::TempDir dir;
   auto c = tiny();
   auto m = om::ClipModel::random(c, 5);
@@ -122,7 +122,7 @@ TEST(ClipModel, SaveLoadRoundTripAndStretchOf77Positions) {
   EXPECT_LT((l->embed_images(imgs, 1) - m->embed_images(imgs, 1)).cwiseAbs().maxCoeff(), 1e-6);
   EXPECT_NEAR(m->embed_images(imgs, 1).row(0).norm(), 1.0, 1e-5);
 
-  // a CLIP checkpoint: 77 positions, no _res, no config.json -> 248 (heads = width/64)
+  // a plain CLIP checkpoint: 77 positions, no _res, no config.json -> runs as CLIP at 77
   olivia::test::TempDir d2;
   auto c77 = om::ClipConfig::preset("lite");
   c77.vision_layers = c77.text_layers = 1;
@@ -133,12 +133,23 @@ TEST(ClipModel, SaveLoadRoundTripAndStretchOf77Positions) {
     if (np.name != "positional_embedding_res") ps.push_back(np);
   om::write_safetensors(d2 / "model.safetensors", ps);
   auto l77 = om::ClipModel::load(d2.path());
-  EXPECT_EQ(l77->config().context_length, 248);
-  EXPECT_EQ(l77->text.positional_embedding.value.rows(), 248);
-  EXPECT_EQ(l77->text.positional_embedding_res.value, l77->text.positional_embedding.value);
-  // tokens within the first 20 positions: identical to the 77-position model
-  std::vector<std::vector<int32_t>> t = {{1, 2, 3, 4095}};
-  EXPECT_LT((l77->embed_texts(t) - m77->embed_texts(t)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_EQ(l77->config().context_length, 77);
+  EXPECT_EQ(l77->positions_note(), "77 positions as stored");
+  std::vector<int32_t> long_caption(40);  // past the 20 positions Long-CLIP keeps
+  for (int i = 0; i < 40; ++i) long_caption[i] = 1 + (i * 37) % 4000;
+  long_caption.back() = 4095;
+  const std::vector<std::vector<int32_t>> t = {{1, 2, 3, 4095}}, tl = {long_caption};
+  EXPECT_LT((l77->embed_texts(tl) - m77->embed_texts(tl)).cwiseAbs().maxCoeff(), 1e-6);
+
+  // the Long-CLIP stretch only when asked: 248 positions, equal on the first 20 only
+  auto s248 = om::ClipModel::load(d2.path(), 248);
+  EXPECT_EQ(s248->config().context_length, 248);
+  EXPECT_EQ(s248->text.positional_embedding.value.rows(), 248);
+  EXPECT_EQ(s248->text.positional_embedding_res.value, s248->text.positional_embedding.value);
+  EXPECT_NE(s248->positions_note().find("stretched to 248"), std::string::npos) << s248->positions_note();
+  EXPECT_LT((s248->embed_texts(t) - m77->embed_texts(t)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_GT((s248->embed_texts(tl) - m77->embed_texts(tl)).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_THROW(om::ClipModel::load(d2.path(), 250), om::ModelError);  // 4*77 - 3*20 = 248 only
 }
 
 TEST(ClipModel, MissingOrMisShapedTensorIsNamed) {

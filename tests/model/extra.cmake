@@ -11,3 +11,9 @@ add_test(NAME model.clip_parity
                  --helper $<TARGET_FILE:model_clip_parity>)
 # 77: torch is not installed (the script checks and exits with it).
 set_tests_properties(model.clip_parity PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+# A plain 77-position CLIP checkpoint runs as CLIP (no Long-CLIP stretch unless asked),
+# captions longer than the 20 positions Long-CLIP keeps.
+add_test(NAME model.clip_parity_plain77
+         COMMAND ${OLIVIA_TORCH_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/model/parity/clip_parity.py
+                 --helper $<TARGET_FILE:model_clip_parity> --plain-clip77)
+set_tests_properties(model.clip_parity_plain77 PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)

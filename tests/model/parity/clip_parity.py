@@ -2,7 +2,10 @@
 """Parity test: the C++ SC-CLIP encoders and losses against a PyTorch reference on
 the same random CLIP-layout weights. Embeddings within 1e-4; the gradient of every
 tensor for the SC-CLIP loss (Eq. 3) and the SIT loss (Eq. 4) within 1e-3 relative
-(max |C++ - torch| / max |torch| per tensor). Exit 0 pass, 1 fail, 77 no torch."""
+(max |C++ - torch| / max |torch| per tensor). Exit 0 pass, 1 fail, 77 no torch.
+--plain-clip77: a plain CLIP checkpoint instead (77 positions, no positional_embedding_res,
+no config.json), captions up to 60 tokens: the C++ loader must run it at the context it
+has, embeddings within 1e-4 of PyTorch (the Long-CLIP stretch is only done on request)."""
 import argparse
 import os
 import subprocess
@@ -38,19 +41,27 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--helper", required=True)
     ap.add_argument("--keep", help="keep the work directory here")
+    ap.add_argument("--plain-clip77", action="store_true", help="a plain 77-position CLIP checkpoint")
     args = ap.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(1)
-    model = ref.Clip(CFG)
+    cfg = dict(CFG, context_length=77) if args.plain_clip77 else CFG
+    model = ref.Clip(cfg)
     ref.randomise(model, 1)
+    state = model.state_dict()
+    if args.plain_clip77:
+        # CLIP has one table: the reference's Long-CLIP masks then add up to it
+        with torch.no_grad():
+            model.positional_embedding_res.copy_(model.positional_embedding)
+        state = {k: v for k, v in model.state_dict().items() if k != "positional_embedding_res"}
     rng = np.random.default_rng(2)
     images = torch.tensor(rng.standard_normal((BATCH, 3, 32, 32)), dtype=torch.float32)
-    tl = tokens(rng, BATCH, 8, 60, CFG["context_length"], CFG["vocab_size"])  # many > 20 tokens
-    ts = tokens(rng, BATCH, 4, 18, CFG["context_length"], CFG["vocab_size"])
+    tl = tokens(rng, BATCH, 8, 60, cfg["context_length"], cfg["vocab_size"])  # many > 20 tokens
+    ts = tokens(rng, BATCH, 4, 18, cfg["context_length"], cfg["vocab_size"])
 
     work = args.keep or tempfile.mkdtemp(prefix="olivia-parity-")
     os.makedirs(work, exist_ok=True)
-    ref.save_safetensors(os.path.join(work, "model.safetensors"), model.state_dict())
+    ref.save_safetensors(os.path.join(work, "model.safetensors"), state)
     lmax_l, lmax_s = int((tl > 0).sum(1).max()), int((ts > 0).sum(1).max())
     ref.save_safetensors(os.path.join(work, "inputs.safetensors"), {
         "images": images,
@@ -82,6 +93,12 @@ def main():
     e1 = check("image_embeddings", got["image_embeddings"], ei.numpy(), 1e-4, False)
     e2 = check("text_embeddings", got["text_embeddings"], et.numpy(), 1e-4, False)
     print(f"embeddings: image max abs err {e1:.2e}, text {e2:.2e}")
+    if args.plain_clip77:  # the gradients are checked on the Long-CLIP layout (the default run)
+        if failures:
+            print("FAIL:\n  " + "\n  ".join(failures))
+            return 1
+        print("PASS")
+        return 0
 
     worst = {}
     for loss_name in ("sc", "sit"):

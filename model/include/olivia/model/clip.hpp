@@ -151,15 +151,22 @@ class ClipModel {
  public:
   ClipModel() = default;
   explicit ClipModel(const ClipConfig& c);
-  // Loads DIR/model.safetensors (+ DIR/config.json when present). A 77-position
-  // text table is stretched to 248 (Long-CLIP); a missing positional_embedding_res
-  // is a copy of positional_embedding. Missing/mis-shaped tensors throw, naming them.
-  static std::shared_ptr<ClipModel> load(const std::filesystem::path& dir);
+  // Loads DIR/model.safetensors (+ DIR/config.json when present). The text encoder
+  // runs at the context length the checkpoint has (a plain CLIP at 77 positions
+  // stays CLIP). Long-CLIP's stretch of the table (77 -> 248, stretch_positional_embedding)
+  // happens only when asked: `stretch_to` > 0 here, or config.json's "context_length"
+  // differing from the stored table; positions_note() says which was done. A missing
+  // positional_embedding_res is a copy of positional_embedding. Missing/mis-shaped
+  // tensors throw, naming them.
+  static std::shared_ptr<ClipModel> load(const std::filesystem::path& dir, int stretch_to = 0);
   static std::shared_ptr<ClipModel> random(const ClipConfig& c, uint64_t seed);
   void save(const std::filesystem::path& dir) const;  // model.safetensors + config.json
 
   ParamList parameters();  // all tensors, CLIP state_dict names
   const ClipConfig& config() const { return cfg_; }
+  // How load() set up the text positions, e.g. "248 positions as stored" or
+  // "77 positions stretched to 248 (Long-CLIP, first 20 kept; asked by config.json)".
+  const std::string& positions_note() const { return positions_note_; }
   // L2-normalised embeddings (inference, thread-safe).
   Mat embed_images(const std::vector<float>& images, int batch) const;
   Mat embed_texts(const std::vector<std::vector<int32_t>>& tokens) const;
@@ -170,6 +177,7 @@ class ClipModel {
 
  private:
   ClipConfig cfg_;
+  std::string positions_note_;
 };
 
 }  // namespace olivia::model
