@@ -4,11 +4,13 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <string_view>
 
 #include "olivia/model/bpe_trainer.hpp"
 #include "olivia/model/error.hpp"
@@ -50,6 +52,81 @@ std::vector<std::string> read_bank_file(const std::filesystem::path& p) {
     }
   }
   return out;
+}
+
+// FNV-1a (64 bit) over everything a bank embedding depends on: the text encoder's
+// tensors (names and values), the BPE merges, the token context and the captions.
+class Fingerprint {
+ public:
+  void add(const void* data, std::size_t n) {
+    const auto* b = static_cast<const unsigned char*>(data);
+    for (std::size_t i = 0; i < n; ++i) h_ = (h_ ^ b[i]) * 1099511628211ull;
+  }
+  void add(std::string_view s) {
+    add(s.data(), s.size());
+    add("\n", 1);
+  }
+  std::string hex() const {
+    std::ostringstream o;
+    o << std::hex << h_;
+    return o.str();
+  }
+
+ private:
+  std::uint64_t h_ = 14695981039346656037ull;
+};
+
+std::string read_bytes(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream o;
+  o << in.rdbuf();
+  return o.str();
+}
+
+std::string bank_fingerprint(const Pipeline& p, const std::string& merges, const std::vector<std::string>& captions) {
+  Fingerprint f;
+  auto* clip = const_cast<ClipModel*>(&p.clip());  // parameters() hands out non-const pointers; only read here
+  for (const auto& np : clip->parameters()) {
+    if (np.name.rfind("visual.", 0) == 0 || np.name == "logit_scale") continue;
+    f.add(np.name);
+    f.add(np.param->value.data(), static_cast<std::size_t>(np.param->value.size()) * sizeof(float));
+  }
+  f.add(merges);
+  const int ctx = std::min(p.config().context_length, p.clip().config().context_length);
+  f.add(&ctx, sizeof ctx);
+  for (const auto& c : captions) f.add(c);
+  return f.hex();
+}
+
+constexpr const char* kBankCache = "bank.safetensors";
+constexpr const char* kBankFingerprint = "olivia_bank_fingerprint";
+
+// The bank of a version directory: its cached embeddings when they were computed with
+// exactly this text encoder, tokenizer and these captions, else embedded now.
+TextBank load_or_build_bank(const Pipeline& p, const std::filesystem::path& dir,
+                            const std::vector<std::string>& captions, bool* from_cache) {
+  *from_cache = false;
+  if (captions.empty()) return TextBank(p.clip().config().embed_dim);
+  const auto cache = dir / kBankCache;
+  if (std::filesystem::is_regular_file(cache)) {
+    try {
+      const auto f = SafetensorsFile::load(cache);
+      const auto it = f.metadata().find(kBankFingerprint);
+      const int d = p.clip().config().embed_dim;
+      if (it != f.metadata().end() && f.contains("embeddings") &&
+          it->second == bank_fingerprint(p, read_bytes(dir / "merges.txt"), captions)) {
+        Param e(std::vector<int64_t>{static_cast<int64_t>(captions.size()), d});
+        f.read_into("embeddings", e);
+        TextBank b(d);
+        b.add_all(captions, e.value);
+        *from_cache = true;
+        return b;
+      }
+    } catch (const ModelError&) {
+      // a stale or damaged cache is only a cache: embed below
+    }
+  }
+  return p.build_bank(captions);
 }
 
 void write_file_synced(const std::filesystem::path& p, const std::string& bytes) {
@@ -159,9 +236,9 @@ std::shared_ptr<const Pipeline> Pipeline::load(const std::filesystem::path& dir)
   if (static_cast<int>(tok.vocab_size()) > clip->config().vocab_size)
     throw ModelError(ErrorKind::kInvalidArgument, (dir / "merges.txt").string() +
                                                       ": vocabulary larger than token_embedding");
-  auto p = from_parts(std::move(clip), std::move(tok), std::move(tpn), std::move(tsm), cfg,
-                      read_bank_file(dir / "bank.jsonl"));
+  auto p = from_parts(std::move(clip), std::move(tok), std::move(tpn), std::move(tsm), cfg, {});
   auto* mp = const_cast<Pipeline*>(p.get());  // still private to this function
+  mp->bank_ = load_or_build_bank(*p, dir, read_bank_file(dir / "bank.jsonl"), &mp->bank_from_cache_);
   mp->dir_ = dir;
   if (std::filesystem::exists(dir / "card.json")) mp->card_ = read_json(dir / "card.json");
   return p;
@@ -334,6 +411,17 @@ PlanResult Pipeline::plan(const PlanRequest& req) const {
   return r;
 }
 
+void write_bank_cache(const std::filesystem::path& dir) {
+  const auto p = Pipeline::load(dir);
+  const auto& bank = p->bank();
+  if (bank.empty()) return;
+  Param e(std::vector<int64_t>{static_cast<int64_t>(bank.size()), bank.dim()});
+  e.value = bank.embeddings();
+  write_safetensors(dir / kBankCache, {{"embeddings", &e}},
+                    {{"format", "pt"},
+                     {kBankFingerprint, bank_fingerprint(*p, read_bytes(dir / "merges.txt"), bank.captions())}});
+}
+
 void write_model_version(const std::filesystem::path& dir, const ModelVersionFiles& f) {
   if (!f.clip || !f.tpn || !f.tsm) throw ModelError(ErrorKind::kInvalidArgument, "model version: missing parts");
   if (std::filesystem::exists(dir)) throw ModelError(ErrorKind::kConflict, dir.string() + ": already exists");
@@ -352,6 +440,7 @@ void write_model_version(const std::filesystem::path& dir, const ModelVersionFil
   std::string bank;
   for (const auto& c : f.bank_captions) bank += nlohmann::json{{"caption", c}}.dump() + "\n";
   write_file_synced(tmp / "bank.jsonl", bank);
+  if (!f.bank_captions.empty()) write_bank_cache(tmp);
   fsync_dir(tmp);
   std::filesystem::rename(tmp, dir);
   fsync_dir(dir.parent_path().empty() ? std::filesystem::path(".") : dir.parent_path());

@@ -7,6 +7,8 @@
 #include <fstream>
 #include <numeric>
 #include <random>
+#include <string_view>
+#include <unordered_map>
 
 #include "olivia/model/ops.hpp"
 #include "olivia/model/pipeline.hpp"
@@ -55,17 +57,7 @@ RowVec ServingModel::embed_image(const model::RgbImage& image) const {
 }
 
 std::vector<std::vector<std::int32_t>> ServingModel::tokenize(const std::vector<std::string>& texts) const {
-  std::vector<std::vector<std::int32_t>> rows;
-  rows.reserve(texts.size());
-  for (const auto& t : texts) {
-    auto ids = tokenizer->tokenize(t, static_cast<std::size_t>(context_length));
-    // tokenize() zero-pads to the context; the encoder wants the row up to its end token.
-    std::size_t n = ids.size();
-    while (n > 2 && ids[n - 1] == 0) --n;
-    ids.resize(n);
-    rows.push_back(std::move(ids));
-  }
-  return rows;
+  return pipeline->tokenize(texts);  // one tokenisation rule: the pipeline's
 }
 
 Mat ServingModel::embed_token_ids(const std::vector<std::vector<std::int32_t>>& rows) const {
@@ -78,12 +70,24 @@ Mat ServingModel::embed_texts(const std::vector<std::string>& texts) const {
 }
 
 Mat embed_texts_chunked(const ServingModel& m, const std::vector<std::string>& texts) {
+  // Texts of the version's own bank (bank.jsonl) were embedded when it loaded (or come
+  // from its bank.safetensors): their rows are reused, only the others are encoded.
+  const model::TextBank& own = m.pipeline->bank();
+  std::unordered_map<std::string_view, Eigen::Index> row_of;
+  for (std::size_t i = 0; i < own.size(); ++i) row_of.emplace(own.caption(i), static_cast<Eigen::Index>(i));
   Mat out(static_cast<Eigen::Index>(texts.size()), m.embed_dim());
-  for (std::size_t i = 0; i < texts.size(); i += 64) {
-    const std::size_t n = std::min<std::size_t>(64, texts.size() - i);
-    std::vector<std::string> chunk(texts.begin() + static_cast<std::ptrdiff_t>(i),
-                                   texts.begin() + static_cast<std::ptrdiff_t>(i + n));
-    out.middleRows(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(n)) = m.embed_texts(chunk);
+  std::vector<std::size_t> todo;
+  for (std::size_t i = 0; i < texts.size(); ++i) {
+    const auto it = row_of.find(texts[i]);
+    if (it != row_of.end()) out.row(static_cast<Eigen::Index>(i)) = own.embeddings().row(it->second);
+    else todo.push_back(i);
+  }
+  for (std::size_t i = 0; i < todo.size(); i += 64) {
+    const std::size_t n = std::min<std::size_t>(64, todo.size() - i);
+    std::vector<std::string> chunk;
+    for (std::size_t j = 0; j < n; ++j) chunk.push_back(texts[todo[i + j]]);
+    const Mat e = m.embed_texts(chunk);
+    for (std::size_t j = 0; j < n; ++j) out.row(static_cast<Eigen::Index>(todo[i + j])) = e.row(static_cast<Eigen::Index>(j));
   }
   return out;
 }

@@ -2,6 +2,7 @@
 // including concurrent calls on one immutable Pipeline.
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -14,12 +15,12 @@ namespace om = olivia::model;
 namespace fs = std::filesystem;
 
 namespace {
-fs::path write_random_version(const std::string& name, om::InputMask mask = {}) {
+fs::path write_random_version(const std::string& name, om::InputMask mask = {}, std::uint64_t clip_seed = 1) {
   const fs::path dir = fs::temp_directory_path() / ("olivia_pipeline_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   om::ClipConfig cc = om::ClipConfig::preset("lite");
   cc.vision_layers = cc.text_layers = 1;
-  auto clip = om::ClipModel::random(cc, 1);
+  auto clip = om::ClipModel::random(cc, clip_seed);
   om::PipelineConfig pc;
   pc.tpn.embed_dim = pc.tsm.embed_dim = cc.embed_dim;
   pc.inputs = mask;
@@ -125,5 +126,42 @@ TEST(Pipeline, MissingFilesNameTheFile) {
   } catch (const om::ModelError& e) {
     EXPECT_NE(std::string(e.what()).find("config.json"), std::string::npos);
   }
+  fs::remove_all(dir);
+}
+
+// bank.safetensors: the version's bank embeddings, used only while they match the text
+// encoder, merges and captions exactly; anything else is embedded again at load.
+TEST(Pipeline, BankEmbeddingsCachedWithTheVersionAndCheckedAtLoad) {
+  const fs::path dir = write_random_version("bank_cache");
+  ASSERT_TRUE(fs::exists(dir / "bank.safetensors"));
+  const auto cached = om::Pipeline::load(dir);
+  EXPECT_TRUE(cached->bank_from_cache());
+  const om::TextBank fresh = cached->build_bank(cached->bank().captions());
+  ASSERT_EQ(fresh.size(), cached->bank().size());
+  EXPECT_LT((fresh.embeddings() - cached->bank().embeddings()).cwiseAbs().maxCoeff(), 1e-5);
+
+  // another caption list: the cache does not match, the bank is embedded again
+  {
+    std::ofstream out(dir / "bank.jsonl", std::ios::app);
+    out << R"({"caption": "slow down at the blind corner"})" << "\n";
+  }
+  const auto grown = om::Pipeline::load(dir);
+  EXPECT_FALSE(grown->bank_from_cache());
+  EXPECT_EQ(grown->bank().size(), 4u);
+  EXPECT_LT((grown->bank().embeddings().topRows(3) - fresh.embeddings()).cwiseAbs().maxCoeff(), 1e-5);
+
+  // another text encoder with the same captions: the other version's cache is refused
+  const fs::path other = write_random_version("bank_cache_other", {}, 2);
+  fs::copy_file(other / "bank.safetensors", dir / "bank.safetensors", fs::copy_options::overwrite_existing);
+  fs::copy_file(other / "bank.jsonl", dir / "bank.jsonl", fs::copy_options::overwrite_existing);
+  EXPECT_FALSE(om::Pipeline::load(dir)->bank_from_cache());
+  EXPECT_TRUE(om::Pipeline::load(other)->bank_from_cache());
+  fs::remove_all(other);
+
+  // a damaged cache is only a cache
+  { std::ofstream(dir / "bank.safetensors", std::ios::trunc) << "not safetensors"; }
+  const auto damaged = om::Pipeline::load(dir);
+  EXPECT_FALSE(damaged->bank_from_cache());
+  EXPECT_EQ(damaged->bank().size(), 3u);
   fs::remove_all(dir);
 }

@@ -15,7 +15,10 @@
 //   merges.txt         BPE merges (CLIP format)
 //   card.json          provenance
 //   bank.jsonl         optional seed captions of D_T, one {"caption": "..."} a line;
-//                      embedded with this version's F_T at load.
+//                      embedded with this version's F_T at load, unless
+//   bank.safetensors   (optional) holds their embeddings ("embeddings" (N, D)) with a
+//                      fingerprint of the text encoder, merges, context and captions
+//                      they were computed with: used only when it matches exactly.
 #pragma once
 
 #include <array>
@@ -124,6 +127,8 @@ class Pipeline {
   TextBank build_bank(const std::vector<std::string>& captions) const;
 
   const TextBank& bank() const { return bank_; }
+  // Whether load() took the bank's embeddings from bank.safetensors (no text encoding).
+  bool bank_from_cache() const { return bank_from_cache_; }
   const PipelineConfig& config() const { return config_; }
   const ClipModel& clip() const { return *clip_; }
   const Tokenizer& tokenizer() const { return tokenizer_; }
@@ -141,6 +146,7 @@ class Pipeline {
   Tsm tsm_;
   PipelineConfig config_;
   TextBank bank_;
+  bool bank_from_cache_ = false;
   nlohmann::json card_;
   std::filesystem::path dir_;
 };
@@ -161,5 +167,8 @@ struct ModelVersionFiles {
   std::vector<std::string> bank_captions;
 };
 void write_model_version(const std::filesystem::path& dir, const ModelVersionFiles& files);
+// Writes DIR/bank.safetensors: the embeddings of DIR/bank.jsonl with DIR's text encoder,
+// so that loading the version encodes no text (write_model_version does it).
+void write_bank_cache(const std::filesystem::path& dir);
 
 }  // namespace olivia::model
