@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "olivia/sim/expert_cost.hpp"
 #include "olivia/sim/route.hpp"
 
 namespace olivia::sim {
@@ -26,8 +27,6 @@ struct Rollout {
   std::vector<double> s;     // arc length at each fine pose
   double omega0 = 0;
 };
-
-double sq(double x) { return x * x; }
 
 // Unicycle following a carrot on the offset route (pure pursuit), fine steps of dt.
 // Centres of the doorways one can pass (open or half-open).
@@ -95,123 +94,27 @@ Rollout roll_candidate(const World& world, const Candidate& c, double d_home, in
   return out;
 }
 
-struct CostContext {
-  const World* world = nullptr;
-  const ExpertConfig* cfg = nullptr;
-  const std::vector<std::vector<Person>>* people = nullptr;  // per fine step
-  double d_pref = 0;
-  double w_keep_right = 1.5;
-  double dt = 0.1;
-  double length = 0;  // of the route
-};
-
-// Is the marking within reach of the robot's cues?
-bool cue(const CostContext& ctx) { return ctx.cfg->use_visual_cues; }
-
-double rollout_cost(const Rollout& r, const CostContext& ctx) {
-  const World& world = *ctx.world;
-  const ExpertConfig& cfg = *ctx.cfg;
-  const Scene& scene = world.scene();
-  const double rr = scene.robot.radius;
+// The cost of a rollout: the critics (expert_cost.hpp) summed over its fine steps,
+// each step's sum scaled by dt and the discount, less the reward for progress.
+double rollout_cost(const Rollout& r, const CostContext& ctx, const std::vector<std::vector<Person>>& people,
+                    double dt) {
+  const auto& critics = expert_critics();
   double cost = 0;
   for (std::size_t k = 1; k < r.poses.size(); ++k) {
-    const Vec2 p(r.poses[k].x, r.poses[k].y);
-    const double v = r.v[k];
-    const double wt = ctx.dt * std::pow(0.98, static_cast<double>(k));
-    const Vec2 head(std::cos(r.poses[k].phi), std::sin(r.poses[k].phi));
-    // Walls, closed doors, objects.
-    const double c = obstacle_distance(p, world.obstacles()) - rr;
-    if (c < cfg.wall_clearance) cost += 3000 * wt * (1 + (cfg.wall_clearance - c));
-    else if (c < 0.4) cost += 2.0 * (0.4 - c) / 0.4 * wt;
-    // People, as predicted.
-    const auto& people = (*ctx.people)[std::min(k, ctx.people->size() - 1)];
-    for (const auto& q : people) {
-      const Vec2 rel = p - q.pos;
-      const double dist = rel.norm();
-      if (dist > 5.0) continue;
-      const double gap = dist - rr - q.radius;
-      if (gap < 0.05) cost += 20000 * wt;
-      const bool vul = cue(ctx) && q.vulnerable();
-      const double pref = vul ? cfg.vulnerable_gap : cfg.comfort_gap;
-      const double w = vul ? 30.0 : 12.0;
-      Vec2 face = Vec2::Zero();
-      if (cue(ctx)) face = Vec2(std::cos(q.heading), std::sin(q.heading));
-      else if (q.vel.norm() > 0.2) face = q.vel.normalized();
-      const double front = 1.0 + 0.6 * std::max(0.0, face.dot(rel / std::max(dist, 1e-6)));
-      if (gap < pref) cost += w * front * sq((pref - gap) / pref) * wt;
-      const double hard = vul ? cfg.min_gap + 0.3 : cfg.min_gap;
-      if (gap < hard) cost += 150.0 * (hard - gap) / hard * wt;
-      // Pass people walking along our line on their left (keep right / overtake left).
-      const double qs = q.vel.norm();
-      if (qs > 0.25 && gap < 2.0 && std::abs(head.dot(q.vel / qs)) > 0.7) {
-        const Vec2 u = q.vel / qs;
-        const double cross = u.x() * rel.y() - u.y() * rel.x();
-        if (cross < 0) cost += 8.0 * (2.0 - gap) / 2.0 * wt;
-      }
-    }
-    // Groups: static ones are recognised by the way their members face (camera);
-    // moving ones by walking together (visible to any tracker).
-    for (std::size_t g = 0; g < scene.groups.size(); ++g) {
-      const Group& grp = scene.groups[g];
-      if (!grp.moving && !cue(ctx)) continue;
-      Vec2 center = Vec2::Zero();
-      int count = 0;
-      double radius = 0;
-      for (const auto& q : people)
-        if (q.group == static_cast<int>(g)) center += q.pos, ++count;
-      if (count < 2) continue;
-      center /= count;
-      for (const auto& q : people)
-        if (q.group == static_cast<int>(g)) radius = std::max(radius, (q.pos - center).norm() + q.radius);
-      const double dd = (p - center).norm() - radius - rr;
-      if (dd < 0) cost += 300 * wt;
-      if (dd < cfg.group_margin) cost += 40 * sq((cfg.group_margin - dd) / cfg.group_margin) * wt;
-    }
-    // Queues: do not cut the line (the people face the same way: camera).
-    if (cue(ctx)) {
-      for (const auto& qs : world.queues()) {
-        for (std::size_t m = 1; m < qs.members.size(); ++m) {
-          const Vec2 a = people[qs.members[m - 1]].pos, b = people[qs.members[m]].pos;
-          if (segment_distance(p, a, b) - rr < 0.35) cost += 200 * wt;
-        }
-      }
-    }
-    for (const auto& m : scene.markings) {
-      const double dm = (p - m.position).norm();
-      if (!cue(ctx)) break;
-      const double depth = m.size + rr + 0.1 - dm;  // graded, so grazing the margin is cheap
-      if (m.kind == "wet_floor" && depth > 0) cost += 150 * std::min(1.0, depth / 0.25) * wt;
-      if (m.kind == "slow_zone" && dm < m.size + 1.5 && v > 0.5) cost += 40 * sq(v - 0.5) * wt;
-    }
-    // Blind corners: slow down near them.
-    for (const auto& bc : world.info().blind_corners) {
-      if ((p - bc).norm() < cfg.blind_corner_radius && v > cfg.blind_corner_speed)
-        cost += 60 * sq(v - cfg.blind_corner_speed) * wt;
-    }
-    // Doorways: people coming through have right of way.
-    for (const auto& door : scene.doors) {
-      if (door.state == DoorState::kClosed) continue;
-      const Vec2 dc = 0.5 * (door.a + door.b);
-      if ((p - dc).norm() > 1.1) continue;
-      for (const auto& q : people) {
-        if (q.vel.norm() > 0.2 && (q.pos - dc).norm() < 1.8) {
-          cost += 40 * wt;
-          break;
-        }
-      }
-    }
-    // Keep right of the lane.
-    const double off = std::clamp(r.d[k] - ctx.d_pref, -1.0, 1.0);
-    const double taper = std::clamp((ctx.length - r.s[k]) / 2.5, 0.0, 1.0);  // not at the goal
-    cost += (off > 0 ? 1.0 : 0.3) * ctx.w_keep_right * sq(off) * wt * taper;
+    CostStep st;
+    st.p = Vec2(r.poses[k].x, r.poses[k].y);
+    st.head = Vec2(std::cos(r.poses[k].phi), std::sin(r.poses[k].phi));
+    st.v = r.v[k];
+    st.d = r.d[k];
+    st.s = r.s[k];
+    st.people = &people[std::min(k, people.size() - 1)];
+    double step = 0;
+    for (const auto& c : critics) step += c.fn(st, ctx);
+    cost += step * dt * std::pow(ctx.cfg->weights.discount, static_cast<double>(k));
   }
-  // Progress: along the route, and straight at the goal over the last stretch.
-  const auto to_go = [&](std::size_t k) {
-    const double along = ctx.length - r.s[k];
-    if (along > 1.5) return along;
-    return (Vec2(r.poses[k].x, r.poses[k].y) - ctx.world->info().route.back()).norm();
-  };
-  cost -= 10.0 * (to_go(0) - to_go(r.poses.size() - 1));
+  const std::size_t last = r.poses.size() - 1;
+  cost -= progress_reward(r.s[0], Vec2(r.poses[0].x, r.poses[0].y), r.s[last],
+                          Vec2(r.poses[last].x, r.poses[last].y), ctx);
   return cost;
 }
 
@@ -298,14 +201,13 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
   CostContext ctx;
   ctx.world = &world;
   ctx.cfg = &cfg;
-  ctx.dt = fine_dt;
   ctx.length = route_length(route);
   const double room = hw > 0 ? std::max(0.0, hw - rr - 0.25) : 1.0;
   // Without a sign: a little right of centre (people are passed on their left by
   // the side rule in rollout_cost); with one: the right lane, firmly.
   ctx.d_pref = sign ? -std::max(0.0, hw > 0 ? hw - rr - 0.15 : 1.0)
                     : -std::min(cfg.keep_right_offset, room);
-  ctx.w_keep_right = sign ? 4.0 : 1.0;
+  ctx.keep_right_sign = sign;
 
   // The people's future, predicted by rolling the world forward with the robot
   // on its nominal course (keeping right at a steady pace): people react to it
@@ -325,7 +227,6 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
     copy.step();
     people.push_back(copy.scene().people);
   }
-  ctx.people = &people;
 
   const double limit = hw > 0 ? std::max(0.0, hw - rr - 0.1) : 2.0;
   std::vector<double> offsets;
@@ -343,9 +244,7 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
   for (double sp : {0.25, 0.5, 0.75}) extra.push_back({0.0, false, sp * cfg.v_max, true});
   for (const Candidate& c : extra) {
     Rollout r = roll_candidate(world, c, ctx.d_pref, steps, fine_dt, cfg);
-    double cost = rollout_cost(r, ctx) + (previous ? 0.8 * std::abs(c.target - previous->target_offset) +
-                                                         0.5 * std::abs(c.speed - previous->speed)
-                                                   : 0.0);
+    const double cost = rollout_cost(r, ctx, people, fine_dt) + hysteresis_cost(c.target, c.speed, previous, cfg.weights);
     if (cost < best_cost - 1e-9) {
       best_cost = cost;
       best = c;
@@ -357,11 +256,7 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
       for (double sp : speeds) {
         Candidate c{off, ret == 1, sp * cfg.v_max};
         Rollout r = roll_candidate(world, c, ctx.d_pref, steps, fine_dt, cfg);
-        double cost = rollout_cost(r, ctx);
-        if (previous) {
-          cost += 0.8 * std::abs(c.target - previous->target_offset) +
-                  0.5 * std::abs(c.speed - previous->speed);
-        }
+        const double cost = rollout_cost(r, ctx, people, fine_dt) + hysteresis_cost(c.target, c.speed, previous, cfg.weights);
         if (cost < best_cost - 1e-9) {
           best_cost = cost;
           best = c;

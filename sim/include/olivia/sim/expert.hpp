@@ -8,7 +8,8 @@
 // Planning: a lattice of candidates over the 4 s horizon, each a target lateral
 // offset from the scenario's route (reached by a smooth blend) times a speed
 // profile; every candidate is rolled out as 11 poses at dt 0.4 s and scored
-// against the predicted people with social costs; the cheapest wins. The action
+// against the predicted people with social costs (the critics of expert_cost.hpp,
+// weights in ExpertCostWeights); the cheapest wins. The action
 // label follows a fixed rule from the chosen candidate (label_action below).
 #pragma once
 
@@ -16,6 +17,45 @@
 #include "olivia/sim/world.hpp"
 
 namespace olivia::sim {
+
+// The weights of the expert's cost terms (expert_cost.hpp, one critic each), per second
+// of the horizon unless said; distances in m, speeds in m/s. Each weight lives here only.
+struct ExpertCostWeights {
+  double discount = 0.98;            // per fine step: later steps count less
+  // obstacles: walls, closed doors, objects
+  double obstacle_hit = 3000;        // closer than ExpertConfig::wall_clearance (x (1 + depth))
+  double obstacle_near = 2.0;        // graded inside obstacle_near_distance
+  double obstacle_near_distance = 0.4;
+  // people, as predicted
+  double person_reach = 5.0;         // m: people further than this are ignored
+  double person_contact = 20000;     // gap below person_contact_gap
+  double person_contact_gap = 0.05;
+  double personal_space = 12;        // adults, squared shortfall of comfort_gap
+  double personal_space_vulnerable = 30;  // children, mobility aids (vulnerable_gap)
+  double facing = 0.6;               // extra share in front of where a person faces
+  double too_close = 150;            // linear below min_gap (+ vulnerable_extra_gap)
+  double vulnerable_extra_gap = 0.3;
+  double pass_on_left = 8;           // passing someone on our line on their right side
+  double pass_on_left_range = 2.0;
+  // groups, queues, markings, corners, doors
+  double group_inside = 300;
+  double group_margin = 40;          // squared shortfall of ExpertConfig::group_margin
+  double queue_cut = 200;
+  double queue_gap = 0.35;
+  double wet_floor = 150;
+  double slow_zone = 40;             // squared excess over slow_zone_speed
+  double slow_zone_speed = 0.5;
+  double blind_corner = 60;          // squared excess over ExpertConfig::blind_corner_speed
+  double doorway = 40;               // in a doorway someone is coming through
+  // lane and progress
+  double keep_right = 1.0;           // squared offset from the preferred lane
+  double keep_right_sign = 4.0;      // the same with a keep_right sign in view
+  double keep_right_to_the_right = 0.3;  // share of the cost for an offset to the right
+  double progress = 10;              // per m gained towards the goal over the rollout (a reward)
+  // between plans (closed loop)
+  double hysteresis_offset = 0.8;    // per m of target offset changed
+  double hysteresis_speed = 0.5;     // per m/s of cruise speed changed
+};
 
 struct ExpertConfig {
   double dt = 0.4;                  // s between trajectory poses
@@ -33,6 +73,7 @@ struct ExpertConfig {
   // (mobility aids and children, keep_right signs, wet_floor markings, the way
   // people face); used to measure how much the image matters.
   bool use_visual_cues = true;
+  ExpertCostWeights weights;
 };
 
 struct ExpertPlan {
