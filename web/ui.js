@@ -31,7 +31,7 @@ function setAttrs(el, attrs) {
 }
 
 function append(el, children) {
-  for (const c of children.flat()) {
+  for (const c of children.flat(Infinity)) {
     if (c === undefined || c === null || c === false) continue;
     el.append(c instanceof Node ? c : document.createTextNode(String(c)));
   }
@@ -138,6 +138,7 @@ export function fmtNum(x, digits = 3) {
   if (x === null || x === undefined || x === '') return '—';
   if (typeof x !== 'number') return String(x);
   if (Number.isInteger(x)) return String(x);
+  if (Math.abs(x) < 10 ** -digits) return x.toExponential(1);  // a learning rate, not 0.0000
   return x.toFixed(digits);
 }
 export function fmtTime(t) {

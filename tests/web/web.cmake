@@ -14,3 +14,16 @@ foreach(_suite console flows)
   set_tests_properties(web.${_suite} PROPERTIES
     SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS web RESOURCE_LOCK olivia_web_browser)
 endforeach()
+# web.screenshots: `scripts/screenshots --check`: the README's console pictures made from a
+# real daemon (simulated frames with their captions, a 4-step llu_update followed live, a
+# plan of a frame with its LiDAR and goal), each checked: 1280x800, not near-uniform, the
+# camera frame, thumbnails and loss chart drawn. Pictures in <build>/web-artifacts/screenshots.
+add_test(NAME web.screenshots
+         COMMAND ${CMAKE_COMMAND} -E env
+                 "OLIVIA_OLIVIAD=$<TARGET_FILE:oliviad>"
+                 "OLIVIA_CLI=$<TARGET_FILE:olivia>"
+                 "OLIVIA_WEB_ARTIFACTS=${CMAKE_BINARY_DIR}/web-artifacts"
+                 ${CMAKE_SOURCE_DIR}/scripts/screenshots --check --out ${CMAKE_BINARY_DIR}/web-artifacts/screenshots
+         WORKING_DIRECTORY ${CMAKE_CURRENT_LIST_DIR})
+set_tests_properties(web.screenshots PROPERTIES
+  SKIP_RETURN_CODE 77 TIMEOUT 180 LABELS web RESOURCE_LOCK olivia_web_browser)
