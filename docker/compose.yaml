@@ -25,6 +25,16 @@ services:
       OLIVIA_TEACHER_API_KEY: "${OLIVIA_TEACHER_API_KEY:-}"
     stop_grace_period: 30s
     restart: unless-stopped
+    # Limits: the plan pipeline and llu_update jobs use what --threads allows; the
+    # memory limit is the Kubernetes Deployment's (k8s/deployment.yaml, 6Gi).
+    cpus: 2.0
+    mem_limit: 6g
+    # Rotated logs: at most 5 files of 10 MB (the daemon writes JSON lines to stderr).
+    logging:
+      driver: json-file
+      options:
+        max-size: "10m"
+        max-file: "5"
     # The image's HEALTHCHECK (olivia-probe /readyz) applies.
 secrets:
   olivia_tokens:

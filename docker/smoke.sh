@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Container smoke test: build the image, start it with a tokens file, check /healthz,
-# /readyz and one authenticated plan request (when the daemon has the route), stop it.
+# /readyz and one authenticated plan request (when the daemon has the route), make a
+# simulated frame with the CLI inside the container and plan it (PNG + PCD), stop it.
 #   docker/smoke.sh                     build from the working tree (context = repo root)
 #   SMOKE_CONTEXT=git docker/smoke.sh   build from `git archive HEAD` (ignores uncommitted work)
 #   SMOKE_SKIP_BUILD=1 docker/smoke.sh  reuse an existing image
@@ -119,6 +120,21 @@ PY
 else
   log "SKIP: the daemon has no /v1/plan route yet (not in /v1/openapi.json); checked /healthz and /readyz only"
 fi
+
+# 5. the CLI in the image: a simulated frame (its PNG written by OpenCV, its LiDAR sweep a
+# binary PCD written by PCL), then planned through the daemon (which decodes both)
+desc="olivia sim generate inside the container (PNG + PCD)"
+check "$CONTAINER" exec "$name" olivia sim generate --out /tmp/smoke-sim --episodes 1 \
+  --frames-per-episode 1 --threads 1
+if grep -q '"/v1/plan"' "$work/openapi.json" 2>/dev/null; then
+  "$CONTAINER" exec -e OLIVIA_TOKEN="$token" "$name" bash -c \
+    "olivia plan --server http://127.0.0.1:$PORT --image /tmp/smoke-sim/images/*.png \
+       --lidar /tmp/smoke-sim/lidar/*.pcd --goal 4,0 --no-store --json" >"$work/cli_plan.json" 2>&1 || true
+  log "olivia plan (PCD) output: $(head -c 300 "$work/cli_plan.json")"
+  desc="olivia plan inside the container with that PNG and PCD: 5 trajectories"
+  check python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); assert len(d["trajectories"])==5' "$work/cli_plan.json"
+fi
+"$CONTAINER" exec "$name" du -sh /usr/lib/x86_64-linux-gnu 2>/dev/null | sed 's/^/[smoke] libraries in the image: /' || true
 
 if [[ $fail -eq 0 ]]; then log "ALL CHECKS PASSED"; else log "SOME CHECKS FAILED"; fi
 exit $fail

@@ -1,6 +1,8 @@
 #!/usr/bin/python3
 """Checks docker/k8s/*.yaml, docker/compose.yaml, docker/Dockerfile and .dockerignore
-against each other and against what oliviad needs.
+against each other and against what oliviad needs: probes, ports, volumes, tokens,
+non-root, one replica; compose's CPU and memory limits and log rotation; a runtime image
+that copies the binaries' library closure instead of installing Debian packages.
 
   check_manifests.py REPO             exit 0 when every check passes, else 1 (lists problems)
   check_manifests.py REPO --self-test also breaks copies of the manifests in memory and
@@ -29,6 +31,29 @@ def load(repo):
 
 def by_kind(docs, kind):
     return [d for d in docs if d.get("kind") == kind]
+
+
+def to_bytes(v, k8s=False):
+    """A memory size in bytes, or None. compose (docker's units): 6g, 512m, 512MB, bytes, all
+    powers of 1024 in any case; Kubernetes: 6Gi, 512Mi (powers of 1024), 6G, 512M (of 1000)."""
+    m = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]+)?)\s*([kmgt]?)(i?)(b?)\s*", str(v), re.I)
+    if not m:
+        return None
+    num, unit, binary, _ = m.groups()
+    if not unit:
+        return int(float(num))
+    base = 1024 if binary or not k8s else 1000
+    return int(float(num) * base ** ("kmgt".index(unit.lower()) + 1))
+
+
+def stages(dockerfile):
+    """The Dockerfile's stages: [(name or index, text from its FROM to the next)]."""
+    parts = re.split(r"^(?=FROM\s)", dockerfile, flags=re.M | re.I)
+    out = []
+    for i, part in enumerate(p for p in parts if re.match(r"FROM\s", p, re.I)):
+        m = re.match(r"FROM\s+\S+(?:\s+AS\s+(\S+))?", part, re.I)
+        out.append(((m.group(1) or str(i)).lower(), part))
+    return out
 
 
 def check(docs, compose, dockerfile, dockerignore):
@@ -118,6 +143,27 @@ def check(docs, compose, dockerfile, dockerignore):
     need("olivia_tokens" in [s if isinstance(s, str) else s.get("source") for s in svc.get("secrets", [])],
          "compose gives the daemon no olivia_tokens secret")
     need("OLIVIA_TEACHER_URL" in (svc.get("environment") or {}), "compose has no optional OLIVIA_TEACHER_URL")
+    # compose: CPU and memory limits (service-level or deploy.resources.limits), the
+    # memory limit the Deployment's, and rotated json-file logs
+    dlim = ((svc.get("deploy") or {}).get("resources") or {}).get("limits") or {}
+    cpus = svc.get("cpus", dlim.get("cpus"))
+    try:
+        cpus_ok = cpus is not None and float(cpus) > 0
+    except (TypeError, ValueError):
+        cpus_ok = False
+    need(cpus_ok, f"compose sets no CPU limit (cpus or deploy.resources.limits.cpus), has {cpus!r}")
+    mem = svc.get("mem_limit", dlim.get("memory"))
+    kmem = c.get("resources", {}).get("limits", {}).get("memory")
+    if need(mem is not None and to_bytes(mem), f"compose sets no memory limit (mem_limit), has {mem!r}"):
+        need(kmem is None or to_bytes(mem) == to_bytes(kmem, k8s=True),
+             f"compose mem_limit {mem} differs from the Deployment's memory limit {kmem}")
+    logging = svc.get("logging") or {}
+    opts = logging.get("options") or {}
+    need(logging.get("driver") in ("json-file", "local"),
+         f"compose logging driver must be json-file or local (rotated), has {logging.get('driver')!r}")
+    need(to_bytes(opts.get("max-size", "")) is not None and str(opts.get("max-file", "")).isdigit()
+         and int(opts.get("max-file")) >= 1,
+         f"compose logs are not rotated (logging.options max-size and max-file), has {opts}")
     # Dockerfile
     need(re.search(r"^FROM debian:bookworm-slim AS build", dockerfile, re.M | re.I) is not None, "no bookworm-slim build stage")
     need(len(re.findall(r"^FROM ", dockerfile, re.M)) >= 2, "Dockerfile is not multi-stage")
@@ -125,6 +171,19 @@ def check(docs, compose, dockerfile, dockerignore):
     need(re.search(r"^HEALTHCHECK .*/readyz", dockerfile, re.M) is not None, "HEALTHCHECK does not probe /readyz")
     need(re.search(r"^VOLUME .*/data", dockerfile, re.M) is not None, "no /data VOLUME")
     need(re.search(r"OLIVIA_BUILD_TESTS=OFF", dockerfile) is not None, "the image build does not turn tests off")
+    # The runtime stages install no packages: they copy the binaries' library closure
+    # (docker/runtime-closure.sh in the build stage writes /runtime-root).
+    later = [(n, t) for n, t in stages(dockerfile) if n != "build"]
+    for name, text in later:
+        body = re.sub(r"^\s*#.*$", "", text, flags=re.M)
+        need(re.search(r"\bapt(-get)?\s+(-\S+\s+)*install\b", body) is None,
+             f"Dockerfile stage {name} installs packages (apt-get install); copy the library closure instead")
+        need(re.search(r"\blib[a-z0-9.+-]*-dev\b", body) is None, f"Dockerfile stage {name} names a -dev package")
+        need("runtime-packages" not in body, f"Dockerfile stage {name} installs the ldd owners' packages")
+    need(any(re.search(r"^COPY\s+--from=build\s+/runtime-root\s+/\s*$", t, re.M) for _, t in later),
+         "no runtime stage copies the library closure (COPY --from=build /runtime-root /)")
+    need(re.search(r"runtime-closure\.sh", dict(stages(dockerfile)).get("build", "")) is not None,
+         "the build stage does not collect the library closure (docker/runtime-closure.sh)")
     ignored = {l.strip() for l in dockerignore.splitlines()}
     for p in ("build/", "var/", "node_modules/"):
         need(p in ignored, f".dockerignore does not exclude {p}")
@@ -148,12 +207,32 @@ def self_test(docs, compose, dockerfile, dockerignore):
         "service to a wrong port": lambda ds, cp: by_kind(ds, "Service")[0]["spec"]["ports"][0].update(targetPort=81),
         "compose image differs": lambda ds, cp: next(iter(cp["services"].values())).update(image="other:1"),
         "no Secret": lambda ds, cp: ds.remove(by_kind(ds, "Secret")[0]),
+        "compose without a memory limit": lambda ds, cp: next(iter(cp["services"].values())).pop("mem_limit", None),
+        "compose memory limit differs": lambda ds, cp: next(iter(cp["services"].values())).update(mem_limit="1g"),
+        "compose without a CPU limit": lambda ds, cp: next(iter(cp["services"].values())).pop("cpus", None),
+        "compose logs not rotated": lambda ds, cp: next(iter(cp["services"].values()))["logging"]["options"].pop("max-file"),
+    }
+    # Dockerfile breakages: the final stage goes back to installing Debian packages.
+    last_from = list(re.finditer(r"^FROM .*$", dockerfile, re.M))[-1]
+
+    def after_last_from(line):
+        return dockerfile[:last_from.end()] + "\n" + line + dockerfile[last_from.end():]
+
+    docker_breakages = {
+        "runtime installs the -dev closure": after_last_from(
+            "RUN apt-get update && apt-get install -y --no-install-recommends libopencv-dev libpcl-dev"),
+        "runtime installs the ldd owners' packages": after_last_from(
+            "RUN apt-get update && xargs -a /tmp/runtime-packages.txt apt-get install -y"),
+        "no closure copied": re.sub(r"^COPY\s+--from=build\s+/runtime-root\s+/\s*$", "", dockerfile, flags=re.M),
     }
     missed = []
     for name, breaker in breakages.items():
         ds, cp = copy.deepcopy(docs), copy.deepcopy(compose)
         breaker(ds, cp)
         if not check(ds, cp, dockerfile, dockerignore):
+            missed.append(name)
+    for name, broken in docker_breakages.items():
+        if not check(docs, compose, broken, dockerignore):
             missed.append(name)
     return missed
 
