@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <random>
 
+#include "camera_frames.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/pipeline.hpp"
 #include "olivia/model/preprocess.hpp"
@@ -90,36 +91,8 @@ void BM_Plan(benchmark::State& state) {
   state.counters["bank"] = static_cast<double>(p->bank().size());
 }
 BENCHMARK(BM_Plan)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3.0);
-// A frame of width x height from the sim camera in the hallway (PNG or JPEG q90) and
-// `points` LiDAR points from a `beams`-channel scan (2048 azimuth steps for 64 and 128
-// beams, as Ouster/Velodyne-class sensors; padded with floor-level points if short).
-struct FrameInputs {
-  std::string image;
-  std::string lidar_xyz;  // float32 xyz triples, the daemon's "xyz_f32" format
-};
-FrameInputs make_frame(int width, int height, bool jpeg, int beams, std::size_t points,
-                       double noise_sigma) {
-  const sim::World w = sim::make_world("narrow_hallway", 3);
-  sim::CameraConfig cc;
-  cc.width = width;
-  cc.height = height;
-  if (width > 640) cc.supersample = 1;  // set-up time only; the sensor noise stays
-  if (noise_sigma > 0) cc.noise_sigma = noise_sigma;
-  const auto frame = sim::render_camera(w.scene(), cc);
-  FrameInputs in;
-  in.image = jpeg ? sim::encode_jpeg(frame, 90) : sim::encode_png(frame);
-  sim::LidarConfig lc;
-  lc.beams = beams;
-  lc.azimuth_resolution_deg =
-      360.0 * static_cast<double>(beams) / static_cast<double>(points);  // ~points rays
-  om::PointCloud cloud = sim::simulate_lidar(w.scene(), lc, 1);
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<float> u(-8, 8);
-  while (cloud.size() < points) cloud.push_back({u(rng), u(rng), 0.05f});
-  cloud.resize(points);
-  in.lidar_xyz = om::encode_xyz_f32(cloud);
-  return in;
-}
+// The frames and clouds come from bench/camera_frames.hpp (shared with make_frames, the
+// many-robots load run's bodies).
 
 // full_decode: the image decoded at full size first (om::decode_image, as the daemon did
 // before issue 15), then planned from the pixels; the baseline the reduced decode beats.
@@ -128,7 +101,8 @@ void BM_PlanFrame(benchmark::State& state, int width, int height, bool jpeg, int
   om::set_num_threads(1);
   const char* dir = std::getenv("OLIVIA_MODEL");
   const auto p = om::Pipeline::load(dir ? dir : "model/default");
-  const FrameInputs in = make_frame(width, height, jpeg, beams, points, noise_sigma);
+  const olivia::bench::CameraFrame in =
+      olivia::bench::make_camera_frame(width, height, jpeg, beams, points, noise_sigma);
   om::LidarDecodeOptions lo;
   lo.max_points = 300'000;
   om::PlanRequest req;

@@ -10,7 +10,8 @@ ticks are lost, not queued). M slow clients are open beside them: each sends a r
 line and then one header byte a second, and reconnects when the daemon cuts it off.
 Prints one JSON line: per-robot share of its ticks that got a plan (min and mean), how
 many answers were 200, 429/503 or other, latency p50/p99/max over all plans, and how
-many times the slow clients were cut off. Standard library only (asyncio, one thread),
+many times the slow clients were cut off, and the share of a core this client used
+(client_cpus). Standard library only (asyncio, one thread),
 so the measuring client costs a fraction of a core.
 """
 import argparse
@@ -140,6 +141,7 @@ async def main_async(a):
     out = {"robots": a.robots, "results": [None] * a.robots}
     stats = {"cut": 0}
     start = time.monotonic()
+    cpu0 = time.process_time()
     until = start + a.seconds
     slow = [asyncio.ensure_future(slow_client(host, port, until, stats)) for _ in range(a.slow)]
     if a.slow:
@@ -159,6 +161,7 @@ async def main_async(a):
         "robots_below_99": sum(1 for s in shares if s < 0.99),
         "p50_ms": pct(lat, 50), "p99_ms": pct(lat, 99), "max_ms": round(max(lat), 1) if lat else None,
         "reconnects": sum(r["reconnects"] for r in res) - a.robots, "slow_cut": stats["cut"],
+        "client_cpus": round((time.process_time() - cpu0) / (time.monotonic() - start), 2),
     }))
 
 
