@@ -8,6 +8,7 @@
 #include <set>
 
 #include "olivia/model/tensor.hpp"
+#include "olivia/server/idempotency.hpp"
 #include "olivia/server/log.hpp"
 #include "olivia/server/origin_guard.hpp"
 #include "olivia/server/process_stats.hpp"
@@ -85,9 +86,18 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
     tc.prompt = config_.teacher_prompt;
     if (const char* key = std::getenv(config_.teacher_key_env.c_str())) tc.api_key = key;
     teacher_ = std::make_unique<Teacher>(tc);
-    teacher_queue_ = std::make_unique<TeacherQueue>(*teacher_, *db_, *blobs_,
-                                                    [this](std::int64_t id) { caption_changed(id); });
+    teacher_job_ = std::make_unique<TeacherJob>(*teacher_, *db_, *blobs_,
+                                                [this](std::int64_t id) { caption_changed(id); });
   }
+  // Registered with or without a teacher: a teacher_run job queued by an earlier run
+  // that had one fails with a reason instead of an unknown kind.
+  jobs_->add_handler("teacher_run", [this](JobContext& ctx) {
+    if (!teacher_job_) {
+      throw Error(ErrorKind::kConflict, "no teacher is configured (--teacher-url): this daemon cannot run teacher_run jobs");
+    }
+    return teacher_job_->run(ctx);
+  });
+  forget_unfinished_idempotent_requests(*db_);
   metrics_.add_gauge("olivia_plan_queue_requests",
                      "Requests (plan, retrieve, embed) computing in a plan slot or waiting for one.", [this] {
     return std::vector<std::pair<std::string, double>>{{"state=\"running\"", plan_gate_->running()},
@@ -117,9 +127,9 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
         {"outcome=\"sampled_out\"", static_cast<double>(n.sampled_out)},
         {"outcome=\"failed\"", static_cast<double>(n.failed)}};
   });
-  if (teacher_queue_) {
+  if (teacher_job_) {
     metrics_.add_counter("olivia_teacher_captions_total", "Images the teacher VLM captioned or failed to caption.", [this] {
-      const auto n = teacher_queue_->counts();
+      const auto n = teacher_job_->counts();
       return std::vector<std::pair<std::string, double>>{{"outcome=\"captioned\"", static_cast<double>(n.captioned)},
                                                          {"outcome=\"failed\"", static_cast<double>(n.failed)}};
     });
@@ -174,7 +184,6 @@ App::~App() {
 
 void App::stop_background() {
   if (jobs_) jobs_->stop();
-  if (teacher_queue_) teacher_queue_->stop();
   if (buffer_) buffer_->stop();
 }
 
@@ -429,7 +438,8 @@ Response App::handle(Request& req) {
       }
       if (allowed) {
         const Metrics::InFlight flight(metrics_, route_name);
-        res = m.route->handler(req);
+        // POSTs that create things honour an Idempotency-Key (idempotency.hpp).
+        res = with_idempotency(*db_, req, *m.route, [&] { return m.route->handler(req); });
       }
     }
   } catch (const store::StorageFullError& e) {

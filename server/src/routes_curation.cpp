@@ -376,36 +376,25 @@ Response patch_caption(App& app, Request& req) {
   return Response::json(caption_with_revisions(app, id));
 }
 
+// A teacher_run job (teacher.hpp): 202 with the job, as POST /v1/jobs answers one; one
+// at a time, as POST /v1/jobs refuses a duplicate.
 Response teacher_run(App& app, Request& req) {
-  if (!app.teacher_queue()) {
+  if (!app.teacher()) {
     throw HttpError(ErrorKind::kConflict, "no teacher is configured (--teacher-url); operators caption instead");
   }
-  nlohmann::json j = req.body.empty() ? nlohmann::json::object() : json_body(req);
-  std::vector<std::int64_t> ids;
-  if (const auto* arr = field(j, "image_ids")) {
-    if (!arr->is_array()) bad_request("image_ids: expected an array of integers");
-    for (std::size_t i = 0; i < arr->size(); ++i) {
-      if (!(*arr)[i].is_number_integer()) bad_request("image_ids[" + std::to_string(i) + "]: expected an integer");
-      ids.push_back((*arr)[i].get<std::int64_t>());
+  const nlohmann::json j = req.body.empty() ? nlohmann::json::object() : json_body(req);
+  const auto params = teacher_run_params(app.db(), j, app.config().llu_batch);
+  auto job = app.db().write([&](store::Connection& c) {
+    if (store::job_pending(c, "teacher_run")) {
+      throw HttpError(ErrorKind::kConflict, "a teacher_run job is already queued or running");
     }
-    for (auto id : ids) image_or_404(app, id);
-  } else {
-    const auto limit = int_field(j, "limit", "limit", false, 1, 10000, app.config().llu_batch);
-    ids = app.db().read([&](store::Connection& c) {
-      std::vector<std::int64_t> out;
-      auto st = c.prepare(
-          "SELECT id FROM images WHERE status = 'buffered' AND NOT EXISTS "
-          "(SELECT 1 FROM captions WHERE image_id = images.id AND status != 'rejected') ORDER BY id LIMIT ?1");
-      st.bind(1, limit);
-      while (st.step()) out.push_back(st.col_int(0));
-      return out;
-    });
-  }
-  const auto n = app.teacher_queue()->enqueue(ids);
-  app.db().write([&](store::Connection& c) {
-    store::audit(c, req.actor, "teacher.run", "teacher:" + app.teacher()->config().model, {{"images", ids}});
+    const auto id = store::enqueue_job(c, "teacher_run", params);
+    store::audit(c, req.actor, "job.create", "job:" + std::to_string(id),
+                 {{"kind", "teacher_run"}, {"images", params["image_ids"].size()}, {"source", app.teacher()->source()}});
+    return *store::get_job(c, id);
   });
-  return Response::json({{"queued", n}, {"image_ids", ids}, {"source", app.teacher()->source()}}, 202);
+  app.jobs().wake();
+  return Response::json(job.to_json(), 202);
 }
 
 Response get_bank(App& app, Request&) {

@@ -1,4 +1,5 @@
 // Jobs (operator role): create, list, get, server-sent progress events, cancel.
+// Kinds: llu_update, rebuild_bank, train (llu.cpp) and teacher_run (teacher.cpp).
 #include <thread>
 
 #include "inputs.hpp"
@@ -17,7 +18,7 @@ store::JobRecord job_or_404(App& app, std::int64_t id) {
 Response create_job(App& app, Request& req) {
   const auto j = json_body(req);
   const auto kind = str_field(j, "kind", "kind", true, 32);
-  if (!store::valid_job_kind(kind)) bad_request("kind: expected llu_update, rebuild_bank or train");
+  if (!store::valid_job_kind(kind)) bad_request("kind: expected llu_update, rebuild_bank, train or teacher_run");
   nlohmann::json params = nlohmann::json::object();
   if (const auto* p = field(j, "params")) {
     if (!p->is_object()) bad_request("params: expected an object");
@@ -46,6 +47,14 @@ Response create_job(App& app, Request& req) {
       }
     }
   }
+  if (kind == "teacher_run") {
+    // The same job POST /v1/teacher:run queues: params {"image_ids"} or {"limit"}, the
+    // images chosen now.
+    if (!app.teacher()) {
+      throw HttpError(ErrorKind::kConflict, "kind: no teacher is configured (--teacher-url); operators caption instead");
+    }
+    params = teacher_run_params(app.db(), params, app.config().llu_batch);
+  }
   auto job = app.db().write([&](store::Connection& c) {
     if (store::job_pending(c, kind)) {
       throw HttpError(ErrorKind::kConflict, "kind: a " + kind + " job is already queued or running");
@@ -67,7 +76,7 @@ Response list_jobs(App& app, Request& req) {
     f.state = *s;
   }
   if (auto k = req.query_param("kind"); k && !k->empty()) {
-    if (!store::valid_job_kind(*k)) bad_request("kind: expected llu_update, rebuild_bank or train");
+    if (!store::valid_job_kind(*k)) bad_request("kind: expected llu_update, rebuild_bank, train or teacher_run");
     f.kind = *k;
   }
   const auto p = page_from(req, app.config().max_list_limit);

@@ -1,9 +1,11 @@
 #include "olivia/server/teacher.hpp"
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 
 #include "inputs.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/store/storage.hpp"
 
 namespace olivia::server {
 
@@ -86,94 +88,106 @@ TeacherCaption Teacher::caption(const std::string& image_bytes, const std::strin
   return parse_answer(r.body);
 }
 
-// ---- TeacherQueue -------------------------------------------------------------------
+// ---- the teacher_run job -------------------------------------------------------------
 
-TeacherQueue::TeacherQueue(const Teacher& teacher, store::Database& db, const store::BlobStore& blobs,
-                           std::function<void(std::int64_t)> on_caption)
-    : teacher_(teacher), db_(db), blobs_(blobs), on_caption_(std::move(on_caption)) {
-  worker_ = std::thread([this] { loop(); });
-}
-
-TeacherQueue::~TeacherQueue() { stop(); }
-
-std::size_t TeacherQueue::enqueue(const std::vector<std::int64_t>& ids) {
-  std::size_t n = 0;
-  {
-    std::lock_guard lock(mu_);
-    for (auto id : ids) {
-      if (std::find(queue_.begin(), queue_.end(), id) != queue_.end()) continue;
-      queue_.push_back(id);
-      ++n;
+nlohmann::json teacher_run_params(store::Database& db, const nlohmann::json& j, std::int64_t default_limit) {
+  if (!j.is_object()) bad_request("body: expected a JSON object");
+  nlohmann::json ids = nlohmann::json::array();
+  if (const auto* arr = field(j, "image_ids")) {
+    if (!arr->is_array()) bad_request("image_ids: expected an array of integers");
+    if (arr->size() > 10000) bad_request("image_ids: more than 10000 images");
+    for (std::size_t i = 0; i < arr->size(); ++i) {
+      if (!(*arr)[i].is_number_integer()) bad_request("image_ids[" + std::to_string(i) + "]: expected an integer");
     }
-  }
-  cv_.notify_one();
-  return n;
-}
-
-void TeacherQueue::stop() {
-  {
-    std::lock_guard lock(mu_);
-    stopping_ = true;
-  }
-  cv_.notify_all();
-  if (worker_.joinable()) worker_.join();
-}
-
-void TeacherQueue::flush() {
-  std::unique_lock lock(mu_);
-  idle_cv_.wait(lock, [&] { return (queue_.empty() && !busy_) || stopping_; });
-}
-
-TeacherQueue::Counts TeacherQueue::counts() const {
-  std::lock_guard lock(mu_);
-  return counts_;
-}
-
-void TeacherQueue::loop() {
-  for (;;) {
-    std::int64_t id;
-    {
-      std::unique_lock lock(mu_);
-      cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
-      if (stopping_) {
-        idle_cv_.notify_all();
-        return;
+    db.read([&](store::Connection& c) {
+      for (const auto& v : *arr) {
+        const auto id = v.get<std::int64_t>();
+        if (!store::get_image(c, id)) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
+        if (std::find(ids.begin(), ids.end(), nlohmann::json(id)) == ids.end()) ids.push_back(id);
       }
-      id = queue_.front();
-      queue_.pop_front();
-      busy_ = true;
-    }
-    std::optional<std::int64_t> caption_id;
-    std::string error;
-    try {
-      auto img = db_.read([&](store::Connection& c) { return store::get_image(c, id); });
-      if (!img) throw Error(ErrorKind::kNotFound, "image " + std::to_string(id) + " is gone");
-      auto cap = teacher_.caption(blobs_.get(img->sha256), img->mime);
-      caption_id = db_.write([&](store::Connection& c) {
-        if (auto existing = store::find_caption(c, id, cap.long_text, cap.short_text, teacher_.source())) {
-          return existing->id;
-        }
-        auto rec = store::insert_caption(c, id, cap.long_text, cap.short_text, teacher_.source(), "pending",
-                                         teacher_.source());
-        store::audit(c, teacher_.source(), "caption.create", "caption:" + std::to_string(rec.id),
-                     {{"image_id", id}, {"status", "pending"}});
-        return rec.id;
-      });
-    } catch (const std::exception& e) {
-      error = e.what();
-      log_warn("teacher could not caption an image", {{"image_id", id}, {"detail", error}});
-    }
-    if (caption_id && on_caption_) on_caption_(*caption_id);
-    std::lock_guard lock(mu_);
-    if (caption_id) {
-      ++counts_.captioned;
-    } else {
-      ++counts_.failed;
-      counts_.last_error = error;
-    }
-    busy_ = false;
-    if (queue_.empty()) idle_cv_.notify_all();
+    });
+  } else {
+    const auto limit = int_field(j, "limit", "limit", false, 1, 10000, std::clamp<std::int64_t>(default_limit, 1, 10000));
+    db.read([&](store::Connection& c) {
+      auto st = c.prepare(
+          "SELECT id FROM images WHERE status = 'buffered' AND NOT EXISTS "
+          "(SELECT 1 FROM captions WHERE image_id = images.id AND status != 'rejected') ORDER BY id LIMIT ?1");
+      st.bind(1, limit);
+      while (st.step()) ids.push_back(st.col_int(0));
+    });
   }
+  return {{"image_ids", ids}};
+}
+
+TeacherJob::TeacherJob(const Teacher& teacher, store::Database& db, const store::BlobStore& blobs,
+                       std::function<void(std::int64_t)> on_caption)
+    : teacher_(teacher), db_(db), blobs_(blobs), on_caption_(std::move(on_caption)) {}
+
+nlohmann::json TeacherJob::run(JobContext& ctx) {
+  std::vector<std::int64_t> ids;
+  if (const auto* arr = field(ctx.job().params, "image_ids"); arr && arr->is_array()) {
+    for (const auto& v : *arr) {
+      if (v.is_number_integer()) ids.push_back(v.get<std::int64_t>());
+    }
+  }
+  const std::string source = teacher_.source();
+  const auto total = static_cast<std::int64_t>(ids.size());
+  std::int64_t captioned = 0, skipped = 0, missing = 0, failed = 0;
+  nlohmann::json caption_ids = nlohmann::json::array();
+  std::string last_error;
+  ctx.step(0, 0);
+  for (std::int64_t i = 0; i < total; ++i) {
+    const auto id = ids[static_cast<std::size_t>(i)];
+    try {
+      std::optional<store::ImageRecord> img;
+      bool done_before = false;
+      db_.read([&](store::Connection& c) {
+        img = store::get_image(c, id);
+        auto st = c.prepare("SELECT 1 FROM captions WHERE image_id = ?1 AND source = ?2 AND status != 'rejected' LIMIT 1");
+        st.bind(1, id).bind(2, source);
+        done_before = st.step();
+      });
+      if (!img) {
+        ++missing;  // deleted since the job was queued
+      } else if (done_before) {
+        ++skipped;
+      } else {
+        const auto cap = teacher_.caption(blobs_.get(img->sha256), img->mime);
+        const auto caption_id = db_.write([&](store::Connection& c) {
+          if (!store::get_image(c, id)) return std::int64_t{0};  // deleted while the teacher answered
+          auto rec = store::insert_caption(c, id, cap.long_text, cap.short_text, source, "pending", source);
+          store::audit(c, source, "caption.create", "caption:" + std::to_string(rec.id),
+                       {{"image_id", id}, {"status", "pending"}, {"job", ctx.job().id}});
+          return rec.id;
+        });
+        if (caption_id == 0) {
+          ++missing;
+        } else {
+          ++captioned;
+          ++captioned_;
+          caption_ids.push_back(caption_id);
+          if (on_caption_) on_caption_(caption_id);
+        }
+      }
+    } catch (const store::StorageFullError&) {
+      throw;  // every later image would fail the same way: the job fails, naming the disk
+    } catch (const std::exception& e) {
+      ++failed;
+      ++failed_;
+      last_error = e.what();
+      log_warn("teacher could not caption an image", {{"image_id", id}, {"job", ctx.job().id}, {"detail", last_error}});
+    }
+    ctx.step(static_cast<double>(i + 1) / static_cast<double>(total), i + 1);
+  }
+  nlohmann::json metrics = {{"source", source},  {"images", total},   {"captioned", captioned},
+                            {"skipped", skipped}, {"missing", missing}, {"failed", failed},
+                            {"caption_ids", caption_ids}};
+  if (!last_error.empty()) metrics["last_error"] = last_error.substr(0, 500);
+  if (failed > 0 && captioned + skipped == 0) {
+    throw Error(ErrorKind::kUnavailable, "the teacher captioned none of " + std::to_string(failed) +
+                                             " image(s); last error: " + last_error.substr(0, 500));
+  }
+  return metrics;
 }
 
 }  // namespace olivia::server

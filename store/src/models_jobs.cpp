@@ -91,7 +91,9 @@ std::string next_model_version(Connection& c) {
 
 // ---- jobs -----------------------------------------------------------------------
 
-bool valid_job_kind(const std::string& k) { return k == "llu_update" || k == "rebuild_bank" || k == "train"; }
+bool valid_job_kind(const std::string& k) {
+  return k == "llu_update" || k == "rebuild_bank" || k == "train" || k == "teacher_run";
+}
 
 namespace {
 const char* kJobCols =

@@ -113,6 +113,49 @@ CREATE TABLE bank_entries (
 );
 CREATE INDEX bank_by_model ON bank_entries(model_version, id);
 )sql"},
+      {4, "teacher_run jobs; remembered answers of requests sent with an Idempotency-Key",
+       // SQLite cannot change a CHECK constraint in place: jobs is rebuilt with the new
+       // kind (no table refers to it), rows and ids kept.
+       R"sql(
+CREATE TABLE jobs_v4 (
+  id           INTEGER PRIMARY KEY,
+  kind         TEXT NOT NULL CHECK (kind IN ('llu_update', 'rebuild_bank', 'train', 'teacher_run')),
+  state        TEXT NOT NULL DEFAULT 'queued'
+               CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
+  params       TEXT NOT NULL DEFAULT '{}',
+  progress     REAL NOT NULL DEFAULT 0,
+  step         INTEGER NOT NULL DEFAULT 0,
+  loss         REAL,
+  metrics      TEXT NOT NULL DEFAULT '{}',
+  error        TEXT,
+  attempts     INTEGER NOT NULL DEFAULT 0,
+  lease_owner  TEXT,
+  lease_until  REAL,
+  heartbeat_at REAL,
+  cancel_requested INTEGER NOT NULL DEFAULT 0,
+  created_at   TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+  started_at   TEXT,
+  finished_at  TEXT
+);
+INSERT INTO jobs_v4 SELECT id, kind, state, params, progress, step, loss, metrics, error, attempts, lease_owner,
+  lease_until, heartbeat_at, cancel_requested, created_at, started_at, finished_at FROM jobs;
+DROP TABLE jobs;
+ALTER TABLE jobs_v4 RENAME TO jobs;
+CREATE INDEX jobs_state ON jobs(state, id);
+CREATE TABLE idempotency_keys (
+  principal    TEXT NOT NULL,                -- the token's name ("local" without tokens)
+  key          TEXT NOT NULL,                -- the Idempotency-Key header, printable ASCII
+  fingerprint  TEXT NOT NULL,                -- hex sha256 of method, path, query, body
+  status       INTEGER NOT NULL DEFAULT 0,   -- 0 while the first request runs
+  content_type TEXT NOT NULL DEFAULT '',
+  headers      TEXT NOT NULL DEFAULT '[]',   -- JSON [[name, value], ...] of the answer
+  body         BLOB NOT NULL DEFAULT x'',
+  created_at   REAL NOT NULL,                -- unix seconds
+  PRIMARY KEY (principal, key)
+);
+CREATE INDEX idempotency_by_age ON idempotency_keys(created_at);
+CREATE INDEX idempotency_by_principal ON idempotency_keys(principal, created_at);
+)sql"},
   };
   return list;
 }

@@ -126,7 +126,7 @@ class App {
   LluBuffer& buffer() { return *buffer_; }
   JobRunner& jobs() { return *jobs_; }
   const Teacher* teacher() const { return teacher_.get(); }
-  TeacherQueue* teacher_queue() { return teacher_queue_.get(); }
+  TeacherJob* teacher_job() { return teacher_job_.get(); }
   // The served model, or 503 while none is loaded.
   std::shared_ptr<const ServingModel> serving() const;
 
@@ -146,7 +146,7 @@ class App {
   // Queues an llu_update job when --llu-batch captioned images wait and none is pending.
   std::optional<std::int64_t> maybe_queue_llu(const std::string& actor);
   std::filesystem::path models_dir() const;
-  void stop_background();  // stops jobs, buffer and teacher threads (before the store closes)
+  void stop_background();  // stops the job and buffer threads (before the store closes)
 
  private:
   void register_service_routes();
@@ -167,7 +167,7 @@ class App {
   std::unique_ptr<LluBuffer> buffer_;
   std::unique_ptr<JobRunner> jobs_;
   std::unique_ptr<Teacher> teacher_;
-  std::unique_ptr<TeacherQueue> teacher_queue_;
+  std::unique_ptr<TeacherJob> teacher_job_;  // the teacher_run job handler
   std::mutex bank_mu_;  // serialises changes to D_T and model swaps
   Metrics metrics_;
   Router router_;

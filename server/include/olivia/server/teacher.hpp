@@ -4,14 +4,13 @@
 // daemon stores the answer as a pending caption with source "teacher:<model>".
 #pragma once
 
-#include <condition_variable>
-#include <deque>
+#include <atomic>
 #include <functional>
-#include <mutex>
+#include <nlohmann/json.hpp>
 #include <string>
-#include <thread>
 #include <vector>
 
+#include "olivia/server/jobs.hpp"
 #include "olivia/store/records.hpp"
 
 namespace olivia::server {
@@ -56,35 +55,38 @@ class Teacher {
   TeacherConfig config_;
 };
 
-// Captions images on a background thread, one at a time.
-class TeacherQueue {
+// The params of a teacher_run job, from a request's {"image_ids": [...]} or {"limit": N}
+// (the oldest buffered images without a live caption; `default_limit` when neither is
+// given). The images are chosen when the job is created, so its total is fixed and a
+// restart resumes the same set. Throws HttpError: 400 for bad input, 404 for an unknown
+// image id.
+nlohmann::json teacher_run_params(store::Database& db, const nlohmann::json& request, std::int64_t default_limit);
+
+// The teacher_run job (a kind of the job system, jobs.hpp): captions the job's images
+// one at a time, each stored as a pending caption with source "teacher:<model>".
+// Progress is images done / total (step = images done); a cancel or the daemon's stop
+// is honoured between two images. An image that already holds a live (not rejected)
+// caption from this teacher is skipped, so a job resumed after a restart does not send
+// again what it captioned before. An image that fails is counted and the job goes on;
+// the job fails only when images failed and none was captioned, now or before.
+class TeacherJob {
  public:
   // on_caption runs after each stored caption (its id).
-  TeacherQueue(const Teacher& teacher, store::Database& db, const store::BlobStore& blobs,
-               std::function<void(std::int64_t)> on_caption);
-  ~TeacherQueue();
-  // Queues image ids; returns how many were newly queued.
-  std::size_t enqueue(const std::vector<std::int64_t>& image_ids);
-  void stop();
-  void flush();
+  TeacherJob(const Teacher& teacher, store::Database& db, const store::BlobStore& blobs,
+             std::function<void(std::int64_t)> on_caption);
+  // The job handler: returns the job's metrics.
+  nlohmann::json run(JobContext& ctx);
   struct Counts {
     std::uint64_t captioned = 0, failed = 0;
-    std::string last_error;
   };
-  Counts counts() const;
+  Counts counts() const { return {captioned_.load(), failed_.load()}; }
 
  private:
-  void loop();
   const Teacher& teacher_;
   store::Database& db_;
   const store::BlobStore& blobs_;
   std::function<void(std::int64_t)> on_caption_;
-  mutable std::mutex mu_;
-  std::condition_variable cv_, idle_cv_;
-  std::deque<std::int64_t> queue_;
-  bool busy_ = false, stopping_ = false;
-  Counts counts_;
-  std::thread worker_;
+  std::atomic<std::uint64_t> captioned_{0}, failed_{0};
 };
 
 }  // namespace olivia::server
