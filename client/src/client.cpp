@@ -3,6 +3,9 @@
 #include <httplib.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
 #include <thread>
 
 #include "olivia/client/errors.hpp"
@@ -22,6 +25,7 @@ ErrorKind kind_for_status(int status) {
     case 409: return ErrorKind::kConflict;
     case 413: return ErrorKind::kTooLarge;
     case 415: return ErrorKind::kUnsupported;
+    case 422: return ErrorKind::kInvalidArgument;
     case 429: return ErrorKind::kOverloaded;
     case 503: return ErrorKind::kUnavailable;
     default: return ErrorKind::kInternal;
@@ -88,38 +92,69 @@ Client::Client(ClientConfig config) : config_(std::move(config)) {
 
 Client::~Client() = default;
 
-namespace {
-// The wait before the next try: the doubled backoff, or Retry-After (seconds) when
-// the server asks for longer; never more than max_backoff.
-std::chrono::milliseconds retry_wait(const ClientConfig& cfg, std::chrono::milliseconds delay,
-                                     const httplib::Response* res) {
-  auto wait = delay;
-  if (res && res->has_header("Retry-After")) {
-    const auto v = res->get_header_value("Retry-After");
-    try {
-      std::size_t used = 0;
-      long s = std::stol(v, &used);
-      if (used == v.size() && s >= 0) {
-        wait = std::max(wait, std::chrono::milliseconds(1000 * std::min<long>(s, 3600)));
-      }
-    } catch (const std::exception&) {
-      // an HTTP-date or garbage: keep the backoff
-    }
-  }
-  return std::min(wait, cfg.max_backoff);
+std::chrono::milliseconds retry_wait(const ClientConfig& cfg, int attempt,
+                                     std::optional<std::chrono::milliseconds> retry_after, double u) {
+  const double cap = static_cast<double>(std::max<std::int64_t>(cfg.max_backoff.count(), 0));
+  const double base = static_cast<double>(std::max<std::int64_t>(cfg.backoff.count(), 0));
+  const double d = std::min(cap, base * std::ldexp(1.0, std::clamp(attempt, 0, 60)));
+  double wait = d / 2 + std::clamp(u, 0.0, 1.0) * d / 2;
+  if (retry_after) wait = std::max(wait, static_cast<double>(retry_after->count()));
+  return std::chrono::milliseconds(static_cast<std::int64_t>(std::min(wait, cap)));
 }
 
+std::string new_idempotency_key() {
+  std::random_device rd;
+  char buf[33];
+  std::snprintf(buf, sizeof buf, "%08x%08x%08x%08x", rd(), rd(), rd(), rd());
+  return buf;
+}
+
+namespace {
+// Retry-After in seconds (an HTTP-date or garbage counts as none), up to an hour.
+std::optional<std::chrono::milliseconds> retry_after(const httplib::Response* res) {
+  if (!res || !res->has_header("Retry-After")) return std::nullopt;
+  const auto v = res->get_header_value("Retry-After");
+  try {
+    std::size_t used = 0;
+    const long s = std::stol(v, &used);
+    if (used == v.size() && s >= 0) return std::chrono::milliseconds(1000 * std::min<long>(s, 3600));
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+// u in [0, 1) for the jitter, from a generator per thread seeded by the OS.
+double jitter_draw() {
+  thread_local std::mt19937_64 rng{(static_cast<std::uint64_t>(std::random_device{}()) << 32) ^ std::random_device{}()};
+  return std::uniform_real_distribution<double>(0.0, 1.0)(rng);
+}
+
+void sleep_before_retry(const ClientConfig& cfg, int attempt, const httplib::Response* res) {
+  std::this_thread::sleep_for(retry_wait(cfg, attempt, retry_after(res), jitter_draw()));
+}
+
+// The daemon's answer to a keyed POST whose first try still runs there (a try that
+// timed out here, say): the retry waits, then gets the first try's answer.
+bool key_in_progress(const httplib::Response& r) {
+  return r.status == 409 && r.body.find("\"idempotency_key_in_progress\"") != std::string::npos;
+}
+
+enum class Retry { kNever, kYes, kKeyed };
+
+// kNever: a POST without an Idempotency-Key (a lost answer may hide work done, so it is
+// sent once). kKeyed: a POST with one, also retried while its key is in progress.
 template <class Call>
-Response with_retries(const ClientConfig& cfg, Call&& call) {
-  auto delay = cfg.backoff;
+Response with_retries(const ClientConfig& cfg, Retry retry, Call&& call) {
+  const int max_retries = retry == Retry::kNever ? 0 : cfg.max_retries;
   for (int attempt = 0;; ++attempt) {
     httplib::Result res = call();
-    const bool last = attempt >= cfg.max_retries;
+    const bool last = attempt >= max_retries;
     if (!res) {
       if (last) throw UnreachableError(0, "unreachable", cfg.server + ": " + httplib::to_string(res.error()));
-      std::this_thread::sleep_for(retry_wait(cfg, delay, nullptr));
-    } else if ((res->status == 429 || res->status == 503) && !last) {
-      std::this_thread::sleep_for(retry_wait(cfg, delay, &res.value()));
+      sleep_before_retry(cfg, attempt, nullptr);
+    } else if ((res->status == 429 || res->status == 503 || (retry == Retry::kKeyed && key_in_progress(*res))) &&
+               !last) {
+      sleep_before_retry(cfg, attempt, &res.value());
     } else {
       Response r;
       r.status = res->status;
@@ -127,27 +162,40 @@ Response with_retries(const ClientConfig& cfg, Call&& call) {
       r.body = std::move(res->body);
       return r;
     }
-    delay *= 2;
   }
+}
+
+httplib::Headers key_header(const std::string& key) {
+  httplib::Headers h;
+  if (!key.empty()) h.emplace("Idempotency-Key", key);
+  return h;
 }
 }  // namespace
 
 Response Client::get(const std::string& path) {
-  return with_retries(config_, [&] { return impl_->http.Get(path.c_str()); });
+  return with_retries(config_, Retry::kYes, [&] { return impl_->http.Get(path.c_str()); });
 }
 Response Client::post(const std::string& path, const std::string& body, const std::string& ct) {
-  return with_retries(config_, [&] { return impl_->http.Post(path.c_str(), body, ct.c_str()); });
+  return post(path, body, ct, config_.idempotency_keys ? new_idempotency_key() : std::string());
+}
+Response Client::post(const std::string& path, const std::string& body, const std::string& ct,
+                      const std::string& idempotency_key) {
+  const auto headers = key_header(idempotency_key);
+  return with_retries(config_, idempotency_key.empty() ? Retry::kNever : Retry::kKeyed,
+                      [&] { return impl_->http.Post(path.c_str(), headers, body, ct.c_str()); });
 }
 Response Client::patch(const std::string& path, const std::string& body, const std::string& ct) {
-  return with_retries(config_, [&] { return impl_->http.Patch(path.c_str(), body, ct.c_str()); });
+  return with_retries(config_, Retry::kYes, [&] { return impl_->http.Patch(path.c_str(), body, ct.c_str()); });
 }
 Response Client::del(const std::string& path) {
-  return with_retries(config_, [&] { return impl_->http.Delete(path.c_str()); });
+  return with_retries(config_, Retry::kYes, [&] { return impl_->http.Delete(path.c_str()); });
 }
 Response Client::post_multipart(const std::string& path, const std::vector<MultipartPart>& parts) {
   httplib::MultipartFormDataItems items;
   for (const auto& p : parts) items.push_back({p.name, p.content, p.filename, p.content_type});
-  return with_retries(config_, [&] { return impl_->http.Post(path.c_str(), items); });
+  const std::string key = config_.idempotency_keys ? new_idempotency_key() : std::string();
+  const auto headers = key_header(key);
+  return with_retries(config_, key.empty() ? Retry::kNever : Retry::kKeyed, [&] { return impl_->http.Post(path.c_str(), headers, items); });
 }
 
 int Client::get_stream(const std::string& path, const std::function<bool(std::string_view)>& on_chunk,
@@ -156,7 +204,6 @@ int Client::get_stream(const std::string& path, const std::function<bool(std::st
   httplib::Client h(config_.server);
   configure(h, config_, config_.stream_timeout);
   h.set_keep_alive(false);
-  auto delay = config_.backoff;
   for (int attempt = 0;; ++attempt) {
     bool ok_status = false, got_data = false, stopped = false;
     std::string err;
@@ -184,14 +231,13 @@ int Client::get_stream(const std::string& path, const std::function<bool(std::st
     if (!res) {
       if (got_data) return 200;  // the stream ended by a drop after data: the caller re-reads the state
       if (last) throw UnreachableError(0, "unreachable", config_.server + ": " + httplib::to_string(res.error()));
-      std::this_thread::sleep_for(retry_wait(config_, delay, nullptr));
+      sleep_before_retry(config_, attempt, nullptr);
     } else if ((res->status == 429 || res->status == 503) && !last) {
-      std::this_thread::sleep_for(retry_wait(config_, delay, &res.value()));
+      sleep_before_retry(config_, attempt, &res.value());
     } else {
       if (error_body) *error_body = err;
       return res->status;
     }
-    delay *= 2;
   }
 }
 

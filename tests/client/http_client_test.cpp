@@ -1,12 +1,15 @@
-// olivia::client::Client against a local httplib stand-in: retries with backoff on
-// 429/503 honouring Retry-After, giving up, timeouts, the bearer token, typed errors;
-// and the pure parts (SSE parser, base64, query strings).
+// olivia::client::Client against a local httplib stand-in: retries with jittered
+// backoff on 429/503 honouring Retry-After, POSTs retried only with an Idempotency-Key,
+// giving up, timeouts, the bearer token, typed errors; and the pure parts (the retry
+// wait, SSE parser, base64, query strings).
 #include <gtest/gtest.h>
 #include <httplib.h>
 
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <mutex>
+#include <random>
 #include <thread>
 
 #include "olivia/client/api.hpp"
@@ -84,10 +87,149 @@ TEST(HttpClient, BacksOffExponentiallyOn429WithoutRetryAfter) {
   EXPECT_NO_THROW(c.get_json("/x"));
   ASSERT_EQ(at.size(), 4u);
   auto gap = [&](int i) { return std::chrono::duration_cast<std::chrono::milliseconds>(at[i + 1] - at[i]).count(); };
-  EXPECT_GE(gap(0), 90);   // 100 ms
-  EXPECT_GE(gap(1), 190);  // 200 ms
-  EXPECT_GE(gap(2), 390);  // 400 ms
+  // Equal jitter: retry n waits within [d/2, d], d = 100 ms * 2^n.
+  EXPECT_GE(gap(0), 45);   // [50, 100] ms
+  EXPECT_GE(gap(1), 95);   // [100, 200] ms
+  EXPECT_GE(gap(2), 195);  // [200, 400] ms
+  EXPECT_LT(gap(2), 1500);
   EXPECT_GT(gap(2), gap(0));
+}
+
+TEST(RetryWait, EqualJitterStaysWithinHalfTheBackoffAndTheCap) {
+  ClientConfig cfg;
+  cfg.backoff = std::chrono::milliseconds(100);
+  cfg.max_backoff = std::chrono::milliseconds(1000);
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    const auto d = std::min<std::int64_t>(1000, 100LL << std::min(attempt, 20));
+    std::int64_t lo = INT64_MAX, hi = 0;
+    for (int i = 0; i < 200; ++i) {
+      const auto w = retry_wait(cfg, attempt, std::nullopt, u(rng)).count();
+      ASSERT_GE(w, 0);
+      ASSERT_LE(w, 1000) << attempt;  // never past the cap, whatever the attempt
+      ASSERT_GE(w, d / 2) << attempt;
+      ASSERT_LE(w, d) << attempt;
+      lo = std::min(lo, w);
+      hi = std::max(hi, w);
+    }
+    EXPECT_GT(hi - lo, d / 4) << "no jitter at attempt " << attempt;  // the draws spread
+  }
+  EXPECT_EQ(retry_wait(cfg, 0, std::nullopt, 0.0).count(), 50);
+  EXPECT_EQ(retry_wait(cfg, 2, std::nullopt, 0.0).count(), 200);
+  // Retry-After is a floor, and the cap still holds.
+  EXPECT_EQ(retry_wait(cfg, 0, std::chrono::milliseconds(700), 0.5).count(), 700);
+  EXPECT_EQ(retry_wait(cfg, 3, std::chrono::milliseconds(100), 0.0).count(), 400);
+  EXPECT_EQ(retry_wait(cfg, 0, std::chrono::milliseconds(5000), 0.9).count(), 1000);
+  // Degenerate settings never go negative.
+  cfg.backoff = std::chrono::milliseconds(0);
+  EXPECT_EQ(retry_wait(cfg, 5, std::nullopt, 0.99).count(), 0);
+}
+
+TEST(HttpClient, APostWithoutAnIdempotencyKeyIsSentOnce) {
+  StandIn s;
+  std::atomic<int> calls{0};
+  std::atomic<bool> had_key{false};
+  s.svr.Post("/x", [&](const httplib::Request& req, httplib::Response& res) {
+    ++calls;
+    if (req.has_header("Idempotency-Key")) had_key = true;
+    api_error(res, 503, "overloaded", "busy");
+  });
+  auto cfg = s.config();
+  cfg.idempotency_keys = false;
+  Client c(cfg);
+  EXPECT_EQ(c.post("/x", "{}", "application/json").status, 503);
+  EXPECT_EQ(calls.load(), 1);
+  EXPECT_EQ(c.post_multipart("/x", {{"f", "bytes", "f.bin", "application/octet-stream"}}).status, 503);
+  EXPECT_EQ(calls.load(), 2);
+  // An explicit "" is no key either, whatever the setting.
+  Client keyed(s.config());
+  EXPECT_EQ(keyed.post("/x", "{}", "application/json", "").status, 503);
+  EXPECT_EQ(calls.load(), 3);
+  EXPECT_FALSE(had_key.load());
+}
+
+TEST(HttpClient, APostWithAnIdempotencyKeyIsRetriedWithTheSameKey) {
+  StandIn s;
+  std::mutex mu;
+  std::vector<std::string> keys;
+  std::map<std::string, int> tries;
+  s.svr.Post("/x", [&](const httplib::Request& req, httplib::Response& res) {
+    std::lock_guard lock(mu);
+    const auto k = req.get_header_value("Idempotency-Key");
+    keys.push_back(k);
+    const int n = ++tries[k];
+    if (n < 3) return api_error(res, n == 1 ? 503 : 429, "overloaded", "busy");  // two refusals per key
+    res.status = 201;
+    res.set_content("{\"id\": 1}", "application/json");
+  });
+  Client c(s.config());
+  EXPECT_EQ(c.post_json("/x", {{"kind", "rebuild_bank"}})["id"], 1);
+  EXPECT_EQ(c.post_multipart("/x", {{"f", "bytes", "f.bin", "application/octet-stream"}}).status, 201);
+  EXPECT_EQ(c.post("/x", "{}", "application/json", "my-key-1").status, 201);  // the caller's own key
+  std::lock_guard lock(mu);
+  ASSERT_EQ(keys.size(), 9u);
+  EXPECT_EQ(keys[0].size(), 32u);  // 128 random bits, hex
+  EXPECT_EQ(keys[0].find_first_not_of("0123456789abcdef"), std::string::npos) << keys[0];
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(keys[static_cast<std::size_t>(3 * i + 1)], keys[static_cast<std::size_t>(3 * i)]);
+    EXPECT_EQ(keys[static_cast<std::size_t>(3 * i + 2)], keys[static_cast<std::size_t>(3 * i)]);
+  }
+  EXPECT_NE(keys[3], keys[0]);  // a new POST, a new key
+  EXPECT_EQ(keys[3].size(), 32u);
+  EXPECT_EQ(keys[6], "my-key-1");
+  EXPECT_NE(new_idempotency_key(), new_idempotency_key());
+}
+
+TEST(HttpClient, AKeyedPostWaitsOutItsKeyInProgress) {
+  StandIn s;
+  std::atomic<int> calls{0};
+  s.svr.Post("/x", [&](const httplib::Request&, httplib::Response& res) {
+    if (++calls == 1) return api_error(res, 409, "idempotency_key_in_progress", "the first try still runs");
+    res.status = 201;
+    res.set_content("{}", "application/json");
+  });
+  s.svr.Get("/x", [&](const httplib::Request&, httplib::Response& res) {
+    ++calls;
+    api_error(res, 409, "conflict", "a plain conflict");
+  });
+  Client c(s.config());
+  EXPECT_EQ(c.post("/x", "{}", "application/json").status, 201);
+  EXPECT_EQ(calls.load(), 2);
+  EXPECT_EQ(c.get("/x").status, 409);  // any other 409 is an answer
+  EXPECT_EQ(calls.load(), 3);
+}
+
+TEST(HttpClient, AKeyedPostIsRetriedAfterAConnectionFailureAndAnUnkeyedOneIsNot) {
+  // The first try gets no answer in time (as from a daemon that died mid-request); the
+  // retry, with the same key, gets one. A POST without a key is not sent again.
+  StandIn s;
+  std::mutex mu;
+  std::vector<std::string> keys;
+  s.svr.Post("/x", [&](const httplib::Request& req, httplib::Response& res) {
+    const auto k = req.get_header_value("Idempotency-Key");
+    std::size_t n;
+    {
+      std::lock_guard lock(mu);
+      keys.push_back(k);
+      n = keys.size();
+    }
+    if (n == 1 || k.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(500));  // past the read timeout
+    res.set_content("{}", "application/json");
+  });
+  auto cfg = s.config();
+  cfg.read_timeout = std::chrono::milliseconds(200);
+  Client c(cfg);
+  EXPECT_EQ(c.post("/x", "{}", "application/json").status, 200);
+  cfg.idempotency_keys = false;
+  Client once(cfg);
+  EXPECT_THROW(once.post("/x", "{}", "application/json"), UnreachableError);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));  // any retry would have come by now
+  std::lock_guard lock(mu);
+  ASSERT_EQ(keys.size(), 3u);
+  EXPECT_FALSE(keys[0].empty());
+  EXPECT_EQ(keys[1], keys[0]);
+  EXPECT_TRUE(keys[2].empty());
 }
 
 TEST(HttpClient, GivesUpAfterMaxRetriesWithATypedOverloadedError) {
@@ -220,7 +362,12 @@ TEST(HttpClient, ErrorBodiesBecomeTypedErrors) {
   StandIn s;
   s.svr.Get(R"(/status/(\d+))", [&](const httplib::Request& req, httplib::Response& res) {
     int st = std::stoi(req.matches[1]);
-    api_error(res, st, "t" + std::to_string(st), "m" + std::to_string(st));
+    // Appended, not "t" + to_string(): GCC 12 warns (-Wrestrict, a false positive) on
+    // the inlined prepend.
+    std::string type = "t", message = "m";
+    type += std::to_string(st);
+    message += std::to_string(st);
+    api_error(res, st, type, message);
   });
   auto cfg = s.config();
   cfg.max_retries = 0;
