@@ -2,6 +2,7 @@
 #include <time.h>
 
 #include <chrono>
+#include <memory>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <random>
@@ -16,35 +17,6 @@ namespace olivia::cli {
 namespace {
 
 namespace om = olivia::model;
-
-constexpr const char* kUsage =
-    "usage: olivia bench encoders (--model DIR | --config lite|vitb16) [--batch N] [--iters M]\n"
-    "                             [--threads T] [--text-len L] [--warmup W]\n"
-    "\n"
-    "Times the image encoder (SCIE) and the text encoder (SCTE) on random inputs after W\n"
-    "warm-up runs (default 2) and prints JSON\n"
-    "  {\"image_ms_per_item\": x, \"text_ms_per_item\": y, ...}\n"
-    "(wall-clock per item; *_cpu_ms_per_item is process CPU time, all threads)\n"
-    "  --model DIR       a model directory (model.safetensors)\n"
-    "  --config NAME     random weights of a preset instead: lite or vitb16\n"
-    "  --batch N         items per call (default 1)\n"
-    "  --iters M         timed calls (default 10)\n"
-    "  --threads T       threads for the matrix products (default 1)\n"
-    "  --text-len L      tokens per caption, start and end included (default 77)";
-
-[[noreturn]] void usage_error(const std::string& msg) {
-  throw Error(ErrorKind::kInvalidArgument, msg + " (see olivia bench --help)");
-}
-
-int to_int(const std::string& s, const std::string& flag, int lo) {
-  try {
-    std::size_t used = 0;
-    const int v = std::stoi(s, &used);
-    if (used == s.size() && v >= lo) return v;
-  } catch (const std::exception&) {
-  }
-  usage_error(flag + ": expected an integer >= " + std::to_string(lo) + ", got '" + s + "'");
-}
 
 double process_cpu_ms() {
   timespec ts{};
@@ -70,30 +42,22 @@ Timing time_calls(F&& f, int warmup, int iters) {
   return t;
 }
 
-int run_encoders(const std::vector<std::string>& args) {
+struct BenchArgs {
   std::string model_dir, config;
   int batch = 1, iters = 10, threads = 1, text_len = 77, warmup = 2;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    auto value = [&]() -> const std::string& {
-      if (i + 1 >= args.size()) usage_error(a + " needs a value");
-      return args[++i];
-    };
-    if (a == "--model") model_dir = value();
-    else if (a == "--config") config = value();
-    else if (a == "--batch") batch = to_int(value(), a, 1);
-    else if (a == "--iters") iters = to_int(value(), a, 1);
-    else if (a == "--threads") threads = to_int(value(), a, 1);
-    else if (a == "--text-len") text_len = to_int(value(), a, 2);
-    else if (a == "--warmup") warmup = to_int(value(), a, 0);
-    else usage_error("unknown option '" + a + "'");
-  }
-  if (model_dir.empty() == config.empty()) usage_error("give exactly one of --model or --config");
+};
+
+int run_encoders(const BenchArgs& a) {
+  const std::string& model_dir = a.model_dir;
+  const std::string& config = a.config;
+  const int batch = a.batch, iters = a.iters, threads = a.threads, text_len = a.text_len, warmup = a.warmup;
   om::set_num_threads(threads);
   const auto model = model_dir.empty() ? om::ClipModel::random(om::ClipConfig::preset(config), 1)
                                        : om::ClipModel::load(model_dir);
   const auto& c = model->config();
-  if (text_len > c.context_length) usage_error("--text-len exceeds the context length");
+  if (text_len > c.context_length)
+    usage_error("--text-len " + std::to_string(text_len) + " exceeds the context length " +
+                std::to_string(c.context_length));
   std::mt19937 rng(7);
   std::normal_distribution<float> nd;
   std::vector<float> images(static_cast<std::size_t>(batch) * 3 * c.image_resolution * c.image_resolution);
@@ -117,13 +81,39 @@ int run_encoders(const std::vector<std::string>& args) {
   return kExitOk;
 }
 
-int run_bench(const std::vector<std::string>& args) {
-  if (args.empty() || args[0] != "encoders") usage_error("unknown or missing benchmark (encoders)");
-  return run_encoders(std::vector<std::string>(args.begin() + 1, args.end()));
+void setup(CLI::App& root) {
+  auto a = std::make_shared<BenchArgs>();
+  CLI::App* bench = root.add_subcommand("bench", "benchmarks: olivia bench encoders ...");
+  bench->require_subcommand(1);
+  CLI::App* enc = bench->add_subcommand("encoders", "inference speed of the SC-CLIP encoders (SCIE, SCTE)");
+  enc->footer(
+      "Times the image encoder (SCIE) and the text encoder (SCTE) on random inputs after the warm-up\n"
+      "runs and prints JSON {\"image_ms_per_item\": x, \"text_ms_per_item\": y, ...} (wall-clock per\n"
+      "item; *_cpu_ms_per_item is process CPU time, all threads). Give --model or --config.");
+  auto* model = enc->add_option("--model", a->model_dir, "a model directory (model.safetensors)")
+                    ->check(existing_dir())
+                    ->type_name("DIR");
+  auto* config = enc->add_option("--config", a->config, "random weights of a preset instead")
+                     ->check(CLI::IsMember({"lite", "vitb16"}))
+                     ->type_name("NAME");
+  model->excludes(config);
+  enc->add_option("--batch", a->batch, "items per call")->check(CLI::Range(1, 1 << 20))->type_name("N");
+  enc->add_option("--iters", a->iters, "timed calls")->check(CLI::Range(1, 1 << 20))->type_name("M");
+  enc->add_option("--threads", a->threads, "threads for the matrix products")
+      ->check(CLI::Range(1, 1024))
+      ->type_name("T");
+  enc->add_option("--text-len", a->text_len, "tokens per caption, start and end included")
+      ->check(CLI::Range(2, 1 << 20))
+      ->type_name("L");
+  enc->add_option("--warmup", a->warmup, "untimed calls first")->check(CLI::Range(0, 1 << 20))->type_name("W");
+  on_run(enc, [a] {
+    if (a->model_dir.empty() == a->config.empty()) usage_error("give exactly one of --model or --config");
+    return run_encoders(*a);
+  });
 }
 
 }  // namespace
 
-OLIVIA_CLI_COMMAND("bench", "benchmarks: olivia bench encoders ...", kUsage, run_bench);
+OLIVIA_CLI_COMMAND("bench", setup);
 
 }  // namespace olivia::cli

@@ -3,7 +3,9 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <cstdint>
 #include <cstdio>
+#include <memory>
 #include <iostream>
 
 #include "command.hpp"
@@ -12,13 +14,21 @@
 namespace olivia::cli {
 namespace {
 
-client::ListOptions list_options(Args& a) {
+struct CaptionsArgs {
+  bool json = false, accept = false, reject = false;
+  std::string status, source, image_id, cursor, output = "-", file, edit_long, edit_short;
+  int limit = 0;
+  std::int64_t id = 0;
+  int teacher_limit = 0;
+};
+
+client::ListOptions list_options(const CaptionsArgs& a) {
   client::ListOptions o;
-  if (auto s = a.value("--status")) o.filters["status"] = *s;
-  if (auto s = a.value("--source")) o.filters["source"] = *s;
-  if (auto s = a.value("--image-id")) o.filters["image_id"] = *s;
-  if (auto s = a.value("--limit")) o.limit = parse_int(*s, "--limit");
-  if (auto s = a.value("--cursor")) o.cursor = *s;
+  if (!a.status.empty()) o.filters["status"] = a.status;
+  if (!a.source.empty()) o.filters["source"] = a.source;
+  if (!a.image_id.empty()) o.filters["image_id"] = a.image_id;
+  if (a.limit > 0) o.limit = a.limit;
+  o.cursor = a.cursor;
   return o;
 }
 
@@ -117,124 +127,160 @@ int review_interactive(client::Api& api, client::ListOptions opt, bool json) {
   return kExitOk;
 }
 
-int review(Args& a, Remote& r) {
-  auto id = a.value("--id");
-  bool accept = a.flag("--accept"), reject = a.flag("--reject");
-  auto long_text = a.value("--edit-long"), short_text = a.value("--edit-short");
-  auto opt = list_options(a);
-  a.positional();
+int review(const CaptionsArgs& a, Remote& r) {
   client::Api api(r.config);
-  if (!id) {
-    if (accept || reject || long_text || short_text) usage_error("--accept, --reject and --edit-* need --id N");
-    return review_interactive(api, opt, r.json);
+  const bool edit = !a.edit_long.empty() || !a.edit_short.empty();
+  if (a.id == 0) {
+    if (a.accept || a.reject || edit) usage_error("--accept, --reject and --edit-* need --id N");
+    return review_interactive(api, list_options(a), r.json);
   }
-  if (accept && reject) usage_error("--accept and --reject together");
-  if (!accept && !reject && !long_text && !short_text) {
+  if (a.accept && a.reject) usage_error("--accept and --reject together");
+  if (!a.accept && !a.reject && !edit) {
     usage_error("captions review --id N needs --accept, --reject or --edit-long/--edit-short");
   }
   client::CaptionPatch p;
-  if (accept) p.status = "accepted";
-  if (reject) p.status = "rejected";
-  p.long_text = long_text;
-  p.short_text = short_text;
-  auto c = api.patch_caption(parse_id(*id, "--id"), p);
+  if (a.accept) p.status = "accepted";
+  if (a.reject) p.status = "rejected";
+  if (!a.edit_long.empty()) p.long_text = a.edit_long;
+  if (!a.edit_short.empty()) p.short_text = a.edit_short;
+  auto c = api.patch_caption(a.id, p);
   if (r.json) print_json(c.raw);
   else print_table(kHeader, {row(c)});
   return kExitOk;
 }
 
-int run(const std::vector<std::string>& args) {
-  if (args.empty()) usage_error("captions needs a subcommand: import, export, list, get, review, teacher");
-  const std::string sub = args[0];
-  const std::vector<std::string> rest(args.begin() + 1, args.end());
-  return run_remote("captions " + sub, rest, [&](Args& a, Remote& r) -> int {
-    if (sub == "review") return review(a, r);
-    if (sub == "import") {
-      auto files = a.positional();
-      if (files.size() != 1) usage_error("captions import needs one JSONL file ('-' for stdin)");
-      client::Api api(r.config);
-      auto res = api.import_captions(read_input(files[0]));
-      if (r.json) {
-        print_json(res.raw);
-      } else {
-        std::vector<std::vector<std::string>> rows;
-        for (const auto& l : res.lines) {
-          rows.push_back({std::to_string(l.line), l.status, l.caption_id ? std::to_string(*l.caption_id) : "-",
-                          l.error});
-        }
-        print_table({"LINE", "STATUS", "CAPTION_ID", "ERROR"}, rows);
-        std::cout << res.ok << " ok, " << res.failed << " failed\n";
-      }
-      return res.failed > 0 ? kExitFailure : kExitOk;
+int import_file(const CaptionsArgs& a, Remote& r) {
+  client::Api api(r.config);
+  auto res = api.import_captions(read_input(a.file));
+  if (r.json) {
+    print_json(res.raw);
+  } else {
+    std::vector<std::vector<std::string>> rows;
+    for (const auto& l : res.lines) {
+      rows.push_back({std::to_string(l.line), l.status, l.caption_id ? std::to_string(*l.caption_id) : "-", l.error});
     }
-    if (sub == "export") {
-      std::string output = a.value("--output").value_or("-");
-      auto opt = list_options(a);
-      a.positional();
+    print_table({"LINE", "STATUS", "CAPTION_ID", "ERROR"}, rows);
+    std::cout << res.ok << " ok, " << res.failed << " failed\n";
+  }
+  return res.failed > 0 ? kExitFailure : kExitOk;
+}
+
+int list(const CaptionsArgs& a, Remote& r) {
+  client::Api api(r.config);
+  auto page = api.list_captions(list_options(a));
+  if (r.json) {
+    print_json(page.raw);
+    return kExitOk;
+  }
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& c : page.items) rows.push_back(row(c));
+  print_table(kHeader, rows);
+  if (!page.next_cursor.empty()) std::cout << "more: --cursor " << page.next_cursor << '\n';
+  return kExitOk;
+}
+
+int get(const CaptionsArgs& a, Remote& r) {
+  client::Api api(r.config);
+  auto c = api.get_caption(a.id);
+  if (r.json) {
+    print_json(c.raw);
+    return kExitOk;
+  }
+  show(c);
+  for (const auto& v : c.revisions) {
+    std::cout << "  revision " << v.revision << " " << v.status << " by " << v.editor << " at " << v.at << ": "
+              << shorten(v.short_text, 60) << '\n';
+  }
+  return kExitOk;
+}
+
+int teacher(const CaptionsArgs& a, Remote& r) {
+  nlohmann::json params = nlohmann::json::object();
+  if (a.teacher_limit > 0) params["limit"] = a.teacher_limit;
+  client::Api api(r.config);
+  auto res = api.run_teacher(params);
+  if (r.json) print_json(res);
+  else std::cout << res.dump() << '\n';
+  return kExitOk;
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<CaptionsArgs>();
+  CLI::App* captions =
+      root.add_subcommand("captions", "caption review queue: import, export, list, get, review, teacher");
+  captions->require_subcommand(1);
+  captions->footer(kRemoteFooter);
+  auto remote = [a](CLI::App* sub, int (*body)(const CaptionsArgs&, Remote&)) {
+    add_json_flag(sub, a->json);
+    on_run(sub, [a, body, name = "captions " + sub->get_name()] {
+      return run_remote(name, a->json, [&](Remote& r) -> int { return body(*a, r); });
+    });
+  };
+  auto filters = [a](CLI::App* sub, bool paging) {
+    sub->add_option("--status", a->status, "only captions with this status")
+        ->check(CLI::IsMember({"pending", "accepted", "rejected"}))
+        ->type_name("S");
+    sub->add_option("--source", a->source, "only captions from this source, e.g. teacher:gpt-4o")->type_name("S");
+    sub->add_option("--image-id", a->image_id, "only captions of this image")
+        ->check(id_check())
+        ->type_name("N");
+    if (!paging) return;
+    sub->add_option("--limit", a->limit, "captions per page (default: the server's)")
+        ->check(CLI::Range(1, 100000))
+        ->default_str("")
+        ->type_name("N");
+    sub->add_option("--cursor", a->cursor, "the page after this cursor")->type_name("C");
+  };
+
+  CLI::App* imp = captions->add_subcommand(
+      "import", "import captions from JSONL, one {image_sha256|image_id, long, short, source} a line; "
+                "exits 1 when any line failed");
+  imp->add_option("FILE", a->file, "the JSONL file ('-' reads stdin)")->required()->check(file_or_stdin());
+  remote(imp, import_file);
+
+  CLI::App* exp = captions->add_subcommand("export", "export captions as JSONL");
+  exp->add_option("--output", a->output, "write them to F ('-': stdout)")->type_name("F");
+  filters(exp, true);
+  on_run(exp, [a] {
+    return run_remote("captions export", a->json, [&](Remote& r) -> int {
       client::Api api(r.config);
-      write_output(output, api.export_captions(opt));
+      write_output(a->output, api.export_captions(list_options(*a)));
       return kExitOk;
-    }
-    if (sub == "list") {
-      auto opt = list_options(a);
-      a.positional();
-      client::Api api(r.config);
-      auto page = api.list_captions(opt);
-      if (r.json) {
-        print_json(page.raw);
-        return kExitOk;
-      }
-      std::vector<std::vector<std::string>> rows;
-      for (const auto& c : page.items) rows.push_back(row(c));
-      print_table(kHeader, rows);
-      if (!page.next_cursor.empty()) std::cout << "more: --cursor " << page.next_cursor << '\n';
-      return kExitOk;
-    }
-    if (sub == "get") {
-      auto pos = a.positional();
-      if (pos.size() != 1) usage_error("captions get needs one caption id");
-      client::Api api(r.config);
-      auto c = api.get_caption(parse_id(pos[0], "caption id"));
-      if (r.json) {
-        print_json(c.raw);
-        return kExitOk;
-      }
-      show(c);
-      for (const auto& v : c.revisions) {
-        std::cout << "  revision " << v.revision << " " << v.status << " by " << v.editor << " at " << v.at
-                  << ": " << shorten(v.short_text, 60) << '\n';
-      }
-      return kExitOk;
-    }
-    if (sub == "teacher") {
-      nlohmann::json params = nlohmann::json::object();
-      if (auto l = a.value("--limit")) params["limit"] = parse_int(*l, "--limit");
-      a.positional();
-      client::Api api(r.config);
-      auto res = api.run_teacher(params);
-      if (r.json) print_json(res);
-      else std::cout << res.dump() << '\n';
-      return kExitOk;
-    }
-    usage_error("captions: unknown subcommand '" + sub + "'");
+    });
   });
+
+  CLI::App* ls = captions->add_subcommand("list", "list captions");
+  filters(ls, true);
+  remote(ls, list);
+
+  CLI::App* one = captions->add_subcommand("get", "one caption with its revisions");
+  add_id(one, a->id, "caption id");
+  remote(one, get);
+
+  CLI::App* rev = captions->add_subcommand(
+      "review", "review the queue: interactive (a accept, e edit then accept, r reject, s skip, q quit), "
+                "or one caption with --id N");
+  rev->add_option("--id", a->id, "review this caption, not interactively")
+      ->check(id_check())
+      ->default_str("")
+      ->type_name("N");
+  rev->add_flag("--accept", a->accept, "accept caption --id");
+  rev->add_flag("--reject", a->reject, "reject caption --id");
+  rev->add_option("--edit-long", a->edit_long, "replace the long caption of --id")->type_name("TEXT");
+  rev->add_option("--edit-short", a->edit_short, "replace the short caption of --id")->type_name("TEXT");
+  filters(rev, true);
+  remote(rev, review);
+
+  CLI::App* t = captions->add_subcommand("teacher", "ask the teacher VLM to caption buffered images");
+  t->add_option("--limit", a->teacher_limit, "at most N images (default: the server's)")
+      ->check(CLI::Range(1, 100000))
+      ->default_str("")
+      ->type_name("N");
+  remote(t, teacher);
 }
 
 }  // namespace
 
-OLIVIA_CLI_COMMAND(
-    "captions", "caption review queue: import, export, list, get, review, teacher",
-    std::string("usage: olivia captions import FILE.jsonl     one {image_sha256|image_id, long, short, source} a line\n"
-                "       olivia captions export [--output F] [--status S] [--source S]\n"
-                "       olivia captions list [--status pending|accepted|rejected] [--source S] [--image-id N]\n"
-                "                            [--limit N] [--cursor C]\n"
-                "       olivia captions get ID                 with its revisions\n"
-                "       olivia captions review                 interactive: a accept, e edit (then accept),\n"
-                "                                              r reject, s skip, q quit\n"
-                "       olivia captions review --id N (--accept | --reject) [--edit-long T] [--edit-short T]\n"
-                "       olivia captions teacher [--limit N]    ask the teacher VLM to caption buffered images\n"
-                "import exits 1 when any line failed.\n") +
-        kRemoteFlagsHelp,
-    run);
+OLIVIA_CLI_COMMAND("captions", setup);
 
 }  // namespace olivia::cli

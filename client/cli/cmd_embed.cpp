@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -19,22 +20,8 @@ namespace {
 
 namespace om = olivia::model;
 
-constexpr const char* kUsage =
-    "usage: olivia embed --model DIR [--image FILE]... [--text STR]... [--token-ids \"1,2,3;4,5\"]\n"
-    "\n"
-    "Prints one JSON object {\"image_embeddings\": [[...]], \"text_embeddings\": [[...]]}\n"
-    "with L2-normalised SC-CLIP embeddings in input order (only the kinds asked for).\n"
-    "  --model DIR      model directory: model.safetensors, optional config.json and merges.txt\n"
-    "  --image FILE     a PNG or JPEG image (CLIP preprocessing at the model's resolution)\n"
-    "  --text STR       a caption, tokenised with DIR/merges.txt (CLIP BPE)\n"
-    "  --token-ids IDS  token id rows separated by ';', ids by ',' (start and end tokens\n"
-    "                   included; the end token must be the largest id of its row)";
-
-[[noreturn]] void usage_error(const std::string& msg) {
-  throw Error(ErrorKind::kInvalidArgument, msg + " (see olivia embed --help)");
-}
-
-std::vector<std::vector<int32_t>> parse_token_ids(const std::string& s) {
+// Token id rows "1,2,3;4,5"; sets `error` (and returns what it read) when the text is not that.
+std::vector<std::vector<int32_t>> parse_token_ids(const std::string& s, std::string& error) {
   std::vector<std::vector<int32_t>> rows;
   std::stringstream rs(s);
   std::string row;
@@ -46,16 +33,17 @@ std::vector<std::vector<int32_t>> parse_token_ids(const std::string& s) {
       const auto b = tok.find_first_not_of(" \t"), e = tok.find_last_not_of(" \t");
       if (b == std::string::npos) continue;
       tok = tok.substr(b, e - b + 1);
-      try {
-        std::size_t used = 0;
-        const long v = std::stol(tok, &used);
-        if (used != tok.size() || v < 0 || v > INT32_MAX) throw std::invalid_argument(tok);
-        ids.push_back(static_cast<int32_t>(v));
-      } catch (const std::exception&) {
-        usage_error("--token-ids: not a token id: '" + tok + "'");
+      int32_t v = -1;
+      if (tok.find_first_not_of("0123456789") != std::string::npos || !CLI::detail::lexical_cast(tok, v) || v < 0) {
+        error = "not a token id: '" + tok + "'";
+        return rows;
       }
+      ids.push_back(v);
     }
-    if (ids.empty()) usage_error("--token-ids: empty row");
+    if (ids.empty()) {
+      error = "empty row";
+      return rows;
+    }
     rows.push_back(std::move(ids));
   }
   return rows;
@@ -74,25 +62,21 @@ nlohmann::json to_json(const om::Mat& m) {
   return rows;
 }
 
-int run_embed(const std::vector<std::string>& args) {
+struct EmbedArgs {
   std::string model_dir;
-  std::vector<std::string> images, texts;
+  std::vector<std::string> images, texts, token_ids;
+};
+
+int run_embed(const EmbedArgs& a) {
+  const std::string& model_dir = a.model_dir;
+  const std::vector<std::string>& images = a.images;
+  const std::vector<std::string>& texts = a.texts;
   std::vector<std::vector<int32_t>> token_rows;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    auto value = [&]() -> const std::string& {
-      if (i + 1 >= args.size()) usage_error(a + " needs a value");
-      return args[++i];
-    };
-    if (a == "--model") model_dir = value();
-    else if (a == "--image") images.push_back(value());
-    else if (a == "--text") texts.push_back(value());
-    else if (a == "--token-ids") {
-      auto rows = parse_token_ids(value());
-      token_rows.insert(token_rows.end(), rows.begin(), rows.end());
-    } else usage_error("unknown option '" + a + "'");
+  for (const auto& t : a.token_ids) {
+    std::string error;
+    auto rows = parse_token_ids(t, error);
+    token_rows.insert(token_rows.end(), rows.begin(), rows.end());
   }
-  if (model_dir.empty()) usage_error("--model is required");
   if (images.empty() && texts.empty() && token_rows.empty())
     usage_error("give at least one --image, --text or --token-ids");
 
@@ -115,7 +99,7 @@ int run_embed(const std::vector<std::string>& args) {
     if (!texts.empty()) {
       const auto merges = std::filesystem::path(model_dir) / "merges.txt";
       if (!std::filesystem::exists(merges))
-        usage_error("--text needs " + merges.string() + " (or pass --token-ids)");
+        usage_error("--text needs " + merges.string() + " (or pass --token-ids)");  // exit 2
       const auto tok = om::Tokenizer::from_file(merges);
       for (const auto& t : texts) {
         auto ids = tok.tokenize(t, static_cast<std::size_t>(cfg.context_length));
@@ -131,8 +115,44 @@ int run_embed(const std::vector<std::string>& args) {
   return kExitOk;
 }
 
+void setup(CLI::App& root) {
+  auto a = std::make_shared<EmbedArgs>();
+  CLI::App* sub = root.add_subcommand("embed", "SC-CLIP image/text embeddings of a model as JSON");
+  sub->footer(
+      "Prints one JSON object {\"image_embeddings\": [[...]], \"text_embeddings\": [[...]]} with\n"
+      "L2-normalised SC-CLIP embeddings in input order (only the kinds asked for): --text rows first,\n"
+      "then --token-ids rows, each in command-line order. --image, --text and --token-ids repeat.");
+  sub->add_option("--model", a->model_dir, "model directory: model.safetensors, optional config.json and merges.txt")
+      ->required()
+      ->check(existing_dir())
+      ->type_name("DIR");
+  sub->add_option("--image", a->images, "a PNG or JPEG image (CLIP preprocessing at the model's resolution)")
+      ->check(existing_file())
+      ->allow_extra_args(false)
+      ->default_str("")
+      ->type_name("FILE");
+  sub->add_option("--text", a->texts, "a caption, tokenised with DIR/merges.txt (CLIP BPE)")
+      ->allow_extra_args(false)
+      ->default_str("")
+      ->type_name("STR");
+  sub->add_option("--token-ids", a->token_ids,
+                  "token id rows separated by ';', ids by ',' (start and end tokens included; the end token "
+                  "must be the largest id of its row)")
+      ->allow_extra_args(false)
+      ->default_str("")
+      ->type_name("IDS")
+      ->check(CLI::Validator(
+          [](std::string& s) {
+            std::string error;
+            parse_token_ids(s, error);
+            return error;
+          },
+          "", "TOKEN_IDS"));
+  on_run(sub, [a] { return run_embed(*a); });
+}
+
 }  // namespace
 
-OLIVIA_CLI_COMMAND("embed", "SC-CLIP image/text embeddings of a model as JSON", kUsage, run_embed);
+OLIVIA_CLI_COMMAND("embed", setup);
 
 }  // namespace olivia::cli

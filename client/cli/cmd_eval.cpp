@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -16,6 +17,7 @@
 #include <vector>
 
 #include "command.hpp"
+#include "remote.hpp"
 #include "olivia/model/tensor.hpp"
 #include "tables.hpp"
 #include "olivia/sim/baselines.hpp"
@@ -31,81 +33,18 @@ using sim::EpisodeMetrics;
 struct EvalArgs {
   std::vector<std::string> planners{"expert"};
   std::string scenario = "paper4";
+  std::string seeds;          // "A..B" or "A"; default 0..9 (1000..1009 with --table1/--table2)
+  unsigned long long trials = 0;  // --trials N: seeds A..A+N-1
   unsigned long long seed_first = 0, seed_last = 9;
   std::string json_path;  // "-" for stdout
   std::string model_dir;
   std::string server;      // --server URL: the "server" planner drives the robot through it
   std::string controller;  // follower | nc (model and server planners)
   bool shield = false;     // the safety shield (model and server planners)
-  bool planners_given = false;
   int jobs = 2;
-  bool compare = true;
+  bool no_compare = false;
+  TablesArgs tables;       // --table1 | --table2 and their flags
 };
-
-std::vector<std::string> split_commas(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
-unsigned long long parse_u64(const std::string& s, const std::string& flag) {
-  try {
-    std::size_t used = 0;
-    const unsigned long long v = std::stoull(s, &used);
-    if (used == s.size()) return v;
-  } catch (const std::exception&) {
-  }
-  throw Error(ErrorKind::kInvalidArgument, flag + ": not a number: '" + s + "'");
-}
-
-EvalArgs parse(const std::vector<std::string>& args) {
-  EvalArgs a;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& k = args[i];
-    const auto value = [&]() -> const std::string& {
-      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
-      return args[++i];
-    };
-    if (k == "--planner" || k == "--planners") {
-      a.planners = split_commas(value());
-      a.planners_given = true;
-    }
-    else if (k == "--scenario") a.scenario = value();
-    else if (k == "--seeds") {
-      const std::string v = value();
-      const auto dots = v.find("..");
-      if (dots == std::string::npos) {
-        a.seed_first = a.seed_last = parse_u64(v, k);
-      } else {
-        a.seed_first = parse_u64(v.substr(0, dots), k);
-        a.seed_last = parse_u64(v.substr(dots + 2), k);
-      }
-      if (a.seed_last < a.seed_first) throw Error(ErrorKind::kInvalidArgument, "--seeds: A..B with A <= B");
-    } else if (k == "--trials") {
-      const unsigned long long n = parse_u64(value(), k);
-      if (n == 0) throw Error(ErrorKind::kInvalidArgument, "--trials must be >= 1");
-      a.seed_last = a.seed_first + n - 1;
-    } else if (k == "--json") {
-      a.json_path = (i + 1 < args.size() && args[i + 1].rfind("--", 0) != 0) ? args[++i] : "-";
-    } else if (k == "--model") a.model_dir = value();
-    else if (k == "--server") a.server = value();
-    else if (k == "--controller") {
-      a.controller = value();
-      if (a.controller != "follower" && a.controller != "nc")
-        throw Error(ErrorKind::kInvalidArgument, "--controller: follower or nc");
-    } else if (k == "--shield") a.shield = true;
-    else if (k == "--jobs") a.jobs = static_cast<int>(parse_u64(value(), k));
-    else if (k == "--no-compare") a.compare = false;
-    else throw Error(ErrorKind::kInvalidArgument, "unknown option '" + k + "' (see olivia eval --help)");
-  }
-  if (a.jobs < 1) a.jobs = 1;
-  if (!a.server.empty() && !a.planners_given) a.planners = {"server"};
-  return a;
-}
 
 nlohmann::json to_json(const EpisodeMetrics& m) {
   nlohmann::json j = {{"scenario", m.scenario},   {"seed", m.seed},
@@ -152,16 +91,18 @@ struct Job {
   unsigned long long seed;
 };
 
-int run_eval(const std::vector<std::string>& argv) {
-  for (const auto& a : argv)
-    if (a == "--table1" || a == "--table2") return run_tables(argv);
-  const EvalArgs a = parse(argv);
+int run_eval(const EvalArgs& a) {
   const auto families = sim::expand_families(a.scenario);
   sim::PlannerOptions opts;
   if (!a.model_dir.empty()) opts["model"] = a.model_dir;
   if (!a.server.empty()) opts["server"] = a.server;
   if (!a.controller.empty()) opts["controller"] = a.controller;
   if (a.shield) opts["shield"] = "on";
+  // The server planner's token: the global --token-file / --token / OLIVIA_TOKEN.
+  if (!a.server.empty()) {
+    const std::string token = global_token();
+    if (!token.empty()) opts["token"] = token;
+  }
   const auto known = sim::planner_names();
   for (const auto& p : a.planners) {
     if (std::find(known.begin(), known.end(), p) == known.end()) {
@@ -181,7 +122,7 @@ int run_eval(const std::vector<std::string>& argv) {
   std::mutex err_mu;
   std::string first_error;
   sim::HarnessConfig cfg;
-  cfg.compare_with_expert = a.compare;
+  cfg.compare_with_expert = !a.no_compare;
   const auto worker = [&]() {
     for (;;) {
       const std::size_t i = next.fetch_add(1);
@@ -297,34 +238,94 @@ int run_eval(const std::vector<std::string>& argv) {
   return kExitOk;
 }
 
+constexpr const char* kFooter =
+    "Runs each planner on each scenario family and seed in the closed-loop harness:\n"
+    "the planner re-plans at its own rate, a unicycle follower tracks its plan within\n"
+    "Jackal-like limits (v <= 1 m/s, |omega| <= 1.5 rad/s), people react to the robot.\n"
+    "Prints mean±std per scenario and planner: success and collision rates, open-loop\n"
+    "MSE (m^2) and Hausdorff (m) against the expert at every re-plan, PSV (s) at 0.25 m\n"
+    "and 0.5 m, time, path-length ratio and jerk (m/s^3).\n\n"
+    "Replays of real pedestrians (--scenario replay, the recordings' test part, or\n"
+    "replay_train; not in `all`): the robot replaces one real walker among the others,\n"
+    "who do not react; ADE and FDE (m) of its path against the walker's real one are\n"
+    "added, with the reference row \"straight_1.2 (reference)\": a point walking\n"
+    "straight from the walker's start to its goal at 1.2 m/s. In --json: per-episode\n"
+    "\"ade\"/\"fde\", and \"references\" with the chosen walker of each seed.\n\n"
+    "planners: expert, expert_blind (the expert without camera-only cues), straight,\n"
+    "          dwa_social, cv_dwa, social_force; model (with --model DIR) when a model\n"
+    "          adapter has registered itself; server (with --server URL, the default\n"
+    "          planner then): the robot driven through a running oliviad at 5 Hz\n"
+    "          (camera PNG, LiDAR, goal and odometry in; the plan back; token from the\n"
+    "          global --token-file / --token / $OLIVIA_TOKEN). --controller nc applies the\n"
+    "          planner's own command instead of tracking its trajectory; --shield turns the\n"
+    "          safety shield on. eval's --server goes after `eval` (before it, it is the\n"
+    "          global flag of the remote commands).\n"
+    "olivia eval --table1|--table2 [flags of `olivia tables`]: the paper's tables\n"
+    "          (--seeds then defaults to 1000..1009, --model to model/default).";
+
+int run(EvalArgs a, const CLI::App* sub) {
+  if (a.tables.table1 || a.tables.table2) {
+    for (const char* flag : {"--planner", "--scenario", "--trials", "--json", "--server", "--controller", "--shield",
+                             "--no-compare"})
+      if (sub->get_option(flag)->count() > 0)
+        usage_error(std::string(flag) + " is not a flag of --table1/--table2 (see olivia tables --help)");
+    if (!a.seeds.empty()) a.tables.seeds = a.seeds;
+    if (!a.model_dir.empty()) a.tables.model = a.model_dir;
+    a.tables.jobs = a.jobs;
+    return run_tables(a.tables);
+  }
+  for (const char* flag : {"--ablation", "--zeroed-ablations", "--held-out", "--buffer", "--llu-steps", "--llu-lr"})
+    if (sub->get_option(flag)->count() > 0) usage_error(std::string(flag) + " needs --table1 or --table2");
+  if (!a.seeds.empty()) {
+    const SeedRange r = parse_seed_range(a.seeds);
+    a.seed_first = r.first;
+    a.seed_last = r.last;
+  }
+  if (a.trials > 0) a.seed_last = a.seed_first + a.trials - 1;
+  if (!a.server.empty() && sub->get_option("--planner")->count() == 0) a.planners = {"server"};
+  return run_eval(a);
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<EvalArgs>();
+  CLI::App* sub = root.add_subcommand("eval", "closed-loop evaluation of planners in the synthetic world");
+  sub->footer(kFooter);
+  sub->add_option("--planner,--planners", a->planners, "planners, comma-separated")
+      ->delimiter(',')
+      ->type_name("P[,P...]");
+  sub->add_option("--scenario", a->scenario, "families F[,F...], paper4, all, train, held_out or replay")
+      ->type_name("F[,F...]");
+  sub->add_option("--seeds", a->seeds, "seeds A..B or one seed (default 0..9)")
+      ->check(seed_range_check())
+      ->type_name("A..B");
+  sub->add_option("--trials", a->trials, "N seeds from the first of --seeds")
+      ->check(CLI::Range(1ULL, 1000000000ULL))
+      ->default_str("")
+      ->type_name("N");
+  sub->add_option("--json", a->json_path, "also write the episodes and the summary as JSON to FILE (none or '-': stdout)")
+      ->expected(0, 1)
+      ->type_name("[FILE]");
+  sub->add_option("--jobs", a->jobs, "episodes in parallel")->check(CLI::Range(1, 1024))->type_name("N");
+  sub->add_option("--model", a->model_dir, "the model planner's model directory")
+      ->check(existing_dir())
+      ->type_name("DIR");
+  sub->add_option("--server", a->server, "the server planner's oliviad (and the default planner then)")
+      ->type_name("URL");
+  sub->add_option("--controller", a->controller, "how the model and server planners' plans are followed")
+      ->check(CLI::IsMember({"follower", "nc"}))
+      ->type_name("C");
+  sub->add_flag("--shield", a->shield, "turn the safety shield on (model and server planners)");
+  sub->add_flag("--no-compare", a->no_compare, "skip the open-loop comparison with the expert at every re-plan");
+  add_tables_options(sub, a->tables, false);
+  on_run(sub, [a, sub] {
+    EvalArgs copy = *a;
+    if (sub->get_option("--json")->count() > 0 && copy.json_path.empty()) copy.json_path = "-";
+    return run(copy, sub);
+  });
+}
+
 }  // namespace
 
-OLIVIA_CLI_COMMAND("eval", "closed-loop evaluation of planners in the synthetic world",
-                   "usage: olivia eval [--planner[s] P[,P...]] [--scenario F[,F...]|paper4|all|train|held_out]\n"
-                   "                   [--seeds A..B | --trials N] [--json [FILE]] [--jobs N]\n"
-                   "                   [--model DIR] [--server URL] [--controller follower|nc] [--shield]\n"
-                   "                   [--no-compare]\n"
-                   "       olivia eval --table1|--table2 [flags of `olivia tables`]: the paper's tables\n\n"
-                   "Runs each planner on each scenario family and seed in the closed-loop harness:\n"
-                   "the planner re-plans at its own rate, a unicycle follower tracks its plan within\n"
-                   "Jackal-like limits (v <= 1 m/s, |omega| <= 1.5 rad/s), people react to the robot.\n"
-                   "Prints mean±std per scenario and planner: success and collision rates, open-loop\n"
-                   "MSE (m^2) and Hausdorff (m) against the expert at every re-plan, PSV (s) at 0.25 m\n"
-                   "and 0.5 m, time, path-length ratio and jerk (m/s^3).\n\n"
-                   "Replays of real pedestrians (--scenario replay, the recordings' test part, or\n"
-                   "replay_train; not in `all`): the robot replaces one real walker among the others,\n"
-                   "who do not react; ADE and FDE (m) of its path against the walker's real one are\n"
-                   "added, with the reference row \"straight_1.2 (reference)\": a point walking\n"
-                   "straight from the walker's start to its goal at 1.2 m/s. In --json: per-episode\n"
-                   "\"ade\"/\"fde\", and \"references\" with the chosen walker of each seed.\n\n"
-                   "planners: expert, expert_blind (the expert without camera-only cues), straight,\n"
-                   "          dwa_social, cv_dwa, social_force; model (with --model DIR) when a model\n"
-                   "          adapter has registered itself; server (with --server URL, the default\n"
-                   "          planner then): the robot driven through a running oliviad at 5 Hz\n"
-                   "          (camera PNG, LiDAR, goal and odometry in; the plan back; token from\n"
-                   "          $OLIVIA_TOKEN). --controller nc applies the planner's own command instead\n"
-                   "          of tracking its trajectory; --shield turns the safety shield on.\n"
-                   "defaults: --planner expert --scenario paper4 --seeds 0..9 --jobs 2",
-                   run_eval);
+OLIVIA_CLI_COMMAND("eval", setup);
 
 }  // namespace olivia::cli

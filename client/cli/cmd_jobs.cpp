@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdint>
+#include <memory>
 #include <cstdio>
 #include <thread>
 #include <iostream>
@@ -61,74 +63,104 @@ int watch(client::Api& api, std::int64_t id, bool json) {
   return exit_for(job);
 }
 
-int run(const std::vector<std::string>& args) {
-  if (args.empty()) usage_error("jobs needs a subcommand: list, get, create, cancel, watch");
-  const std::string sub = args[0];
-  const std::vector<std::string> rest(args.begin() + 1, args.end());
-  return run_remote("jobs " + sub, rest, [&](Args& a, Remote& r) -> int {
-    if (sub == "list") {
-      client::ListOptions o;
-      if (auto s = a.value("--state")) o.filters["state"] = *s;
-      if (auto s = a.value("--kind")) o.filters["kind"] = *s;
-      if (auto s = a.value("--limit")) o.limit = parse_int(*s, "--limit");
-      if (auto s = a.value("--cursor")) o.cursor = *s;
-      a.positional();
-      client::Api api(r.config);
-      auto page = api.list_jobs(o);
-      if (r.json) {
-        print_json(page.raw);
-        return kExitOk;
-      }
-      std::vector<std::vector<std::string>> rows;
-      for (const auto& j : page.items) rows.push_back(row(j));
-      print_table(kHeader, rows);
-      if (!page.next_cursor.empty()) std::cout << "more: --cursor " << page.next_cursor << '\n';
+struct JobsArgs {
+  bool json = false, watch = false;
+  std::string state, kind, cursor, params;
+  int limit = 0;  // 0: the server's default
+  std::int64_t id = 0;
+};
+
+int list(const JobsArgs& a) {
+  return run_remote("jobs list", a.json, [&](Remote& r) -> int {
+    client::ListOptions o;
+    if (!a.state.empty()) o.filters["state"] = a.state;
+    if (!a.kind.empty()) o.filters["kind"] = a.kind;
+    if (a.limit > 0) o.limit = a.limit;
+    o.cursor = a.cursor;
+    client::Api api(r.config);
+    auto page = api.list_jobs(o);
+    if (r.json) {
+      print_json(page.raw);
       return kExitOk;
     }
-    if (sub == "create") {
-      nlohmann::json params = nlohmann::json::object();
-      if (auto p = a.value("--params")) {
-        try {
-          params = nlohmann::json::parse(*p);
-        } catch (const nlohmann::json::exception&) {
-          usage_error("--params: not JSON: " + *p);
-        }
-      }
-      bool follow = a.flag("--watch");
-      auto pos = a.positional();
-      if (pos.size() != 1) usage_error("jobs create needs a kind: llu_update, rebuild_bank or train");
-      client::Api api(r.config);
-      auto job = api.create_job(pos[0], params);
-      if (follow) return watch(api, job.id, r.json);
-      if (r.json) print_json(job.raw);
-      else print_table(kHeader, {row(job)});
-      return kExitOk;
-    }
-    if (sub == "get" || sub == "cancel" || sub == "watch") {
-      auto pos = a.positional();
-      if (pos.size() != 1) usage_error("jobs " + sub + " needs one job id");
-      auto id = parse_id(pos[0], "job id");
-      client::Api api(r.config);
-      if (sub == "watch") return watch(api, id, r.json);
-      auto job = sub == "get" ? api.get_job(id) : api.cancel_job(id);
-      if (r.json) print_json(job.raw);
-      else print_table(kHeader, {row(job)});
-      return kExitOk;
-    }
-    usage_error("jobs: unknown subcommand '" + sub + "'");
+    std::vector<std::vector<std::string>> rows;
+    for (const auto& j : page.items) rows.push_back(row(j));
+    print_table(kHeader, rows);
+    if (!page.next_cursor.empty()) std::cout << "more: --cursor " << page.next_cursor << '\n';
+    return kExitOk;
   });
+}
+
+int create(const JobsArgs& a) {
+  nlohmann::json params = nlohmann::json::object();
+  if (!a.params.empty()) {
+    try {
+      params = nlohmann::json::parse(a.params);
+    } catch (const nlohmann::json::exception&) {
+      usage_error("--params: not JSON: " + a.params);
+    }
+  }
+  return run_remote("jobs create", a.json, [&](Remote& r) -> int {
+    client::Api api(r.config);
+    auto job = api.create_job(a.kind, params);
+    if (a.watch) return watch(api, job.id, r.json);
+    if (r.json) print_json(job.raw);
+    else print_table(kHeader, {row(job)});
+    return kExitOk;
+  });
+}
+
+int one(const std::string& sub, const JobsArgs& a) {
+  return run_remote("jobs " + sub, a.json, [&](Remote& r) -> int {
+    client::Api api(r.config);
+    if (sub == "watch") return watch(api, a.id, r.json);
+    auto job = sub == "get" ? api.get_job(a.id) : api.cancel_job(a.id);
+    if (r.json) print_json(job.raw);
+    else print_table(kHeader, {row(job)});
+    return kExitOk;
+  });
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<JobsArgs>();
+  CLI::App* jobs = root.add_subcommand("jobs", "server jobs: list, get, create, cancel, watch (live progress)");
+  jobs->require_subcommand(1);
+  jobs->footer(kRemoteFooter);  // inherited by the subcommands below
+
+  CLI::App* ls = jobs->add_subcommand("list", "list jobs, newest first");
+  ls->add_option("--state", a->state, "only jobs in this state")
+      ->check(CLI::IsMember({"queued", "running", "succeeded", "failed", "cancelled"}))
+      ->type_name("S");
+  ls->add_option("--kind", a->kind, "only jobs of this kind")->type_name("K");
+  ls->add_option("--limit", a->limit, "jobs per page (default: the server's)")
+      ->check(CLI::Range(1, 100000))
+      ->default_str("")
+      ->type_name("N");
+  ls->add_option("--cursor", a->cursor, "the page after this cursor (printed as 'more: --cursor C')")
+      ->type_name("C");
+  add_json_flag(ls, a->json);
+  on_run(ls, [a] { return list(*a); });
+
+  CLI::App* mk = jobs->add_subcommand("create", "start a job: llu_update, rebuild_bank or train");
+  mk->add_option("KIND", a->kind, "llu_update, rebuild_bank or train")->required();
+  mk->add_option("--params", a->params, "the job's parameters as a JSON object")->type_name("JSON");
+  mk->add_flag("--watch", a->watch, "follow the job with a progress bar until it ends (exit 0 when it succeeded)");
+  add_json_flag(mk, a->json);
+  on_run(mk, [a] { return create(*a); });
+
+  for (const auto& [name, what] : std::vector<std::pair<std::string, std::string>>{
+           {"get", "show one job"},
+           {"cancel", "cancel a job"},
+           {"watch", "progress bar on stderr until the job ends; exit 0 when it succeeded, 1 otherwise"}}) {
+    CLI::App* sub = jobs->add_subcommand(name, what);
+    add_id(sub, a->id, "job id");
+    add_json_flag(sub, a->json);
+    on_run(sub, [a, name = name] { return one(name, *a); });
+  }
 }
 
 }  // namespace
 
-OLIVIA_CLI_COMMAND("jobs", "server jobs: list, get, create, cancel, watch (live progress)",
-                   std::string("usage: olivia jobs list [--state S] [--kind K] [--limit N] [--cursor C]\n"
-                               "       olivia jobs get ID\n"
-                               "       olivia jobs create llu_update|rebuild_bank|train [--params JSON] [--watch]\n"
-                               "       olivia jobs cancel ID\n"
-                               "       olivia jobs watch ID     progress bar on stderr until the job ends;\n"
-                               "                                exit 0 when it succeeded, 1 otherwise\n") +
-                       kRemoteFlagsHelp,
-                   run);
+OLIVIA_CLI_COMMAND("jobs", setup);
 
 }  // namespace olivia::cli

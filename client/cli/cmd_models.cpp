@@ -1,5 +1,6 @@
 // olivia models: versions with their metrics; activate (hot swap, also rollback).
 #include <iostream>
+#include <memory>
 
 #include "command.hpp"
 #include "remote.hpp"
@@ -23,50 +24,62 @@ std::vector<std::string> row(const client::Model& m) {
 }
 const std::vector<std::string> kHeader = {"ACTIVE", "VERSION", "PARENT", "CREATED", "METRICS"};
 
-int run(const std::vector<std::string>& args) {
-  if (args.empty()) usage_error("models needs a subcommand: list, get, activate");
-  const std::string sub = args[0];
-  const std::vector<std::string> rest(args.begin() + 1, args.end());
-  return run_remote("models " + sub, rest, [&](Args& a, Remote& r) -> int {
-    auto pos = a.positional();
+struct ModelsArgs {
+  bool json = false;
+  std::string version;
+};
+
+int list(const ModelsArgs& a) {
+  return run_remote("models list", a.json, [&](Remote& r) -> int {
     client::Api api(r.config);
-    if (sub == "list") {
-      if (!pos.empty()) usage_error("models list takes no arguments");
-      auto models = api.list_models();
-      if (r.json) {
-        nlohmann::json raw = nlohmann::json::array();
-        for (const auto& m : models) raw.push_back(m.raw);
-        print_json({{"models", raw}});
-        return kExitOk;
-      }
-      std::vector<std::vector<std::string>> rows;
-      for (const auto& m : models) rows.push_back(row(m));
-      print_table(kHeader, rows);
+    auto models = api.list_models();
+    if (r.json) {
+      nlohmann::json raw = nlohmann::json::array();
+      for (const auto& m : models) raw.push_back(m.raw);
+      print_json({{"models", raw}});
       return kExitOk;
     }
-    if (sub == "get" || sub == "activate") {
-      if (pos.size() != 1) usage_error("models " + sub + " needs one version");
-      auto m = sub == "get" ? api.get_model(pos[0]) : api.activate_model(pos[0]);
-      if (r.json) {
-        print_json(m.raw);
-      } else {
-        print_table(kHeader, {row(m)});
-        if (sub == "get" && !m.card.empty()) std::cout << "card: " << m.card.dump(2) << '\n';
-        if (sub == "activate") std::cout << "active version: " << m.version << '\n';
-      }
-      return kExitOk;
-    }
-    usage_error("models: unknown subcommand '" + sub + "'");
+    std::vector<std::vector<std::string>> rows;
+    for (const auto& m : models) rows.push_back(row(m));
+    print_table(kHeader, rows);
+    return kExitOk;
   });
+}
+
+int one(const std::string& sub, const ModelsArgs& a) {
+  return run_remote("models " + sub, a.json, [&](Remote& r) -> int {
+    client::Api api(r.config);
+    auto m = sub == "get" ? api.get_model(a.version) : api.activate_model(a.version);
+    if (r.json) {
+      print_json(m.raw);
+    } else {
+      print_table(kHeader, {row(m)});
+      if (sub == "get" && !m.card.empty()) std::cout << "card: " << m.card.dump(2) << '\n';
+      if (sub == "activate") std::cout << "active version: " << m.version << '\n';
+    }
+    return kExitOk;
+  });
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<ModelsArgs>();
+  CLI::App* models = root.add_subcommand("models", "model versions: list, get, activate (hot swap or rollback)");
+  models->require_subcommand(1);
+  models->footer(kRemoteFooter);
+  CLI::App* ls = models->add_subcommand("list", "the model versions with their metrics; * marks the active one");
+  add_json_flag(ls, a->json);
+  on_run(ls, [a] { return list(*a); });
+  CLI::App* get = models->add_subcommand("get", "one version with its model card");
+  CLI::App* act = models->add_subcommand("activate", "make VERSION the active model (operator role; also a rollback)");
+  for (CLI::App* sub : {get, act}) {
+    sub->add_option("VERSION", a->version, "model version, e.g. v0002")->required();
+    add_json_flag(sub, a->json);
+    on_run(sub, [a, name = sub->get_name()] { return one(name, *a); });
+  }
 }
 
 }  // namespace
 
-OLIVIA_CLI_COMMAND("models", "model versions: list, get, activate (hot swap or rollback)",
-                   std::string("usage: olivia models list\n"
-                               "       olivia models get VERSION\n"
-                               "       olivia models activate VERSION   (operator role)\n") +
-                       kRemoteFlagsHelp,
-                   run);
+OLIVIA_CLI_COMMAND("models", setup);
 
 }  // namespace olivia::cli

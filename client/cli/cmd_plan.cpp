@@ -2,6 +2,7 @@
 // trajectories, the selected one and the velocity command.
 #include <cstdio>
 #include <iostream>
+#include <memory>
 
 #include "command.hpp"
 #include "remote.hpp"
@@ -9,39 +10,38 @@
 namespace olivia::cli {
 namespace {
 
-client::Goal parse_goal(const std::string& s) {
-  client::Goal g;
+// Parses --goal; false when the text is not x,y[,phi].
+bool parse_goal(const std::string& s, client::Goal& g) {
   char extra = 0;
   const int n = std::sscanf(s.c_str(), "%lf,%lf,%lf%c", &g.x, &g.y, &g.phi, &extra);
-  if (n != 2 && n != 3) usage_error("--goal: expected x,y[,phi] (metres, metres, radians), got '" + s + "'");
   g.has_phi = n == 3;
-  return g;
+  return n == 2 || n == 3;
 }
 
-client::Velocity parse_velocity(const std::string& s) {
-  client::Velocity v;
+bool parse_velocity(const std::string& s, client::Velocity& v) {
   char extra = 0;
-  if (std::sscanf(s.c_str(), "%lf,%lf%c", &v.v, &v.omega, &extra) != 2) {
-    usage_error("--velocity: expected v,omega (m/s, rad/s), got '" + s + "'");
-  }
-  return v;
+  return std::sscanf(s.c_str(), "%lf,%lf%c", &v.v, &v.omega, &extra) == 2;
 }
 
-int run(const std::vector<std::string>& args) {
-  return run_remote("plan", args, [](Args& a, Remote& r) {
-    auto image = a.value("--image");
-    auto lidar = a.value("--lidar");
-    auto goal = a.value("--goal");
-    if (!image || !lidar || !goal) usage_error("plan needs --image F --lidar F --goal x,y[,phi]");
+struct PlanArgs {
+  std::string image, lidar, goal, velocity, robot_id;
+  bool no_store = false, no_shield = false, json = false;
+};
+
+int run(const PlanArgs& a) {
+  return run_remote("plan", a.json, [&](Remote& r) -> int {
     client::PlanRequest req;
-    req.goal = parse_goal(*goal);
-    if (auto v = a.value("--velocity")) req.velocity = parse_velocity(*v);
-    if (a.flag("--no-shield")) req.shield = false;
-    if (auto id = a.value("--robot-id")) req.robot_id = *id;
-    req.store = !a.flag("--no-store");
-    a.positional();
-    req.image = read_input(*image);
-    req.lidar = client::Lidar::from_file(*lidar);
+    parse_goal(a.goal, req.goal);
+    if (!a.velocity.empty()) {
+      client::Velocity v;
+      parse_velocity(a.velocity, v);
+      req.velocity = v;
+    }
+    if (a.no_shield) req.shield = false;
+    if (!a.robot_id.empty()) req.robot_id = a.robot_id;
+    req.store = !a.no_store;
+    req.image = read_input(a.image);
+    req.lidar = client::Lidar::from_file(a.lidar);
     client::Api api(r.config);
     auto plan = api.plan(req);
     if (r.json) {
@@ -79,18 +79,41 @@ int run(const std::vector<std::string>& args) {
   });
 }
 
+void setup(CLI::App& root) {
+  auto a = std::make_shared<PlanArgs>();
+  CLI::App* sub = root.add_subcommand("plan", "plan trajectories for one frame on a server (POST /v1/plan)");
+  sub->footer(kRemoteFooter);
+  sub->add_option("--image", a->image, "JPEG or PNG ('-' reads stdin)")->required()->check(file_or_stdin());
+  sub->add_option("--lidar", a->lidar, ".pcd, .json ([[x,y,z],...]) or raw float32 xyz triples")
+      ->required()
+      ->check(existing_file());
+  sub->add_option("--goal", a->goal, "goal in the robot frame (m, m, rad); phi: arrive with that heading")
+      ->required()
+      ->type_name("x,y[,phi]")
+      ->check(CLI::Validator(
+          [](std::string& s) {
+            client::Goal g;
+            return parse_goal(s, g) ? std::string{}
+                                    : "expected x,y[,phi] (metres, metres, radians), got '" + s + "'";
+          },
+          "", "GOAL"));
+  sub->add_option("--velocity", a->velocity, "the robot's odometry (m/s, rad/s; default at rest)")
+      ->type_name("v,omega")
+      ->check(CLI::Validator(
+          [](std::string& s) {
+            client::Velocity v;
+            return parse_velocity(s, v) ? std::string{} : "expected v,omega (m/s, rad/s), got '" + s + "'";
+          },
+          "", "VELOCITY"));
+  sub->add_option("--robot-id", a->robot_id, "the robot the frame comes from")->type_name("ID");
+  sub->add_flag("--no-store", a->no_store, "do not keep the frame in the LLU buffer");
+  sub->add_flag("--no-shield", a->no_shield, "plan without the safety shield");
+  add_json_flag(sub, a->json);
+  on_run(sub, [a] { return run(*a); });
+}
+
 }  // namespace
 
-OLIVIA_CLI_COMMAND("plan", "plan trajectories for one frame on a server (POST /v1/plan)",
-                   std::string("usage: olivia plan --image F --lidar F --goal x,y[,phi] [--velocity v,omega]\n"
-                               "                   [--robot-id ID] [--no-store] [--no-shield]\n"
-                               "  --image F        JPEG or PNG ('-' reads stdin)\n"
-                               "  --lidar F        .pcd, .json ([[x,y,z],...]) or raw float32 xyz triples\n"
-                               "  --goal x,y[,phi] goal in the robot frame (m, m, rad); phi: arrive with that heading\n"
-                               "  --velocity v,omega  the robot's odometry (m/s, rad/s; default at rest)\n"
-                               "  --no-store       do not keep the frame in the LLU buffer\n"
-                               "  --no-shield      plan without the safety shield\n") +
-                       kRemoteFlagsHelp,
-                   run);
+OLIVIA_CLI_COMMAND("plan", setup);
 
 }  // namespace olivia::cli

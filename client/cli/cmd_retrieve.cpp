@@ -1,5 +1,6 @@
 // olivia retrieve: the k nearest captions of the text bank D_T for an image.
 #include <iostream>
+#include <memory>
 
 #include "command.hpp"
 #include "remote.hpp"
@@ -7,15 +8,16 @@
 namespace olivia::cli {
 namespace {
 
-int run(const std::vector<std::string>& args) {
-  return run_remote("retrieve", args, [](Args& a, Remote& r) {
-    auto image = a.value("--image");
-    if (!image) usage_error("retrieve needs --image F");
-    int k = 5;
-    if (auto kv = a.value("--k")) k = parse_int(*kv, "--k");
-    a.positional();
+struct RetrieveArgs {
+  std::string image;
+  int k = 5;
+  bool json = false;
+};
+
+int run(const RetrieveArgs& a) {
+  return run_remote("retrieve", a.json, [&](Remote& r) -> int {
     client::Api api(r.config);
-    auto res = api.retrieve(read_input(*image), k);
+    auto res = api.retrieve(read_input(a.image), a.k);
     if (r.json) {
       print_json(res.raw);
       return kExitOk;
@@ -31,13 +33,18 @@ int run(const std::vector<std::string>& args) {
   });
 }
 
+void setup(CLI::App& root) {
+  auto a = std::make_shared<RetrieveArgs>();
+  CLI::App* sub = root.add_subcommand("retrieve", "nearest captions of the text bank for an image (POST /v1/retrieve)");
+  sub->footer(kRemoteFooter);
+  sub->add_option("--image", a->image, "JPEG or PNG ('-' reads stdin)")->required()->check(file_or_stdin());
+  sub->add_option("--k", a->k, "how many captions (the server caps it)")->check(CLI::Range(1, 1000000))->type_name("N");
+  add_json_flag(sub, a->json);
+  on_run(sub, [a] { return run(*a); });
+}
+
 }  // namespace
 
-OLIVIA_CLI_COMMAND("retrieve", "nearest captions of the text bank for an image (POST /v1/retrieve)",
-                   std::string("usage: olivia retrieve --image F [--k N]\n"
-                               "  --image F   JPEG or PNG ('-' reads stdin)\n"
-                               "  --k N       how many captions (default 5)\n") +
-                       kRemoteFlagsHelp,
-                   run);
+OLIVIA_CLI_COMMAND("retrieve", setup);
 
 }  // namespace olivia::cli

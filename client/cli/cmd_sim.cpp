@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -23,93 +24,45 @@
 namespace olivia::cli {
 namespace {
 
-constexpr const char* kUsage =
-    "usage: olivia sim generate --out DIR [--scenario NAME[,NAME...]|all|paper4|train|held_out]\n"
-    "                  [--split train|val|test|heldout|all] [--episodes N | --count SAMPLES]\n"
-    "                  [--frames-per-episode K] [--seed S] [--image-size WxH] [--threads T] [--no-lidar]\n"
-    "                  [--driver PLANNER [--model DIR] [--controller follower|nc] [--expert-mix B]]\n"
-    "       olivia sim render --scenario NAME --seed S --out FILE.png [--time SECONDS] [--image-size WxH]\n"
-    "       olivia sim --out DIR --families a,b|all ...      (same as generate; --families = --scenario)\n"
-    "       olivia sim --render FAMILY --seed S --png FILE.png (same as render)\n"
-    "       olivia sim families                                (list the scenario families and their split)\n\n"
+constexpr const char* kFooter =
     "generate rolls out N episodes (family i mod F, seed S + i / F, offset by split: val +1e6, test +2e6)\n"
-    "with the expert driving, keeps K frames per episode (default 8), and writes DIR/manifest.jsonl,\n"
+    "with the expert driving, keeps K frames per episode, and writes DIR/manifest.jsonl,\n"
     "DIR/images/*.png and DIR/lidar/*.pcd (binary PCD). --count SAMPLES sets N = ceil(SAMPLES / K).\n"
     "The families default to the split's: train/val/test use the training families, heldout the\n"
     "held-out ones, all every family. Progress goes to stderr. Output is identical for any --threads.\n"
     "--driver (DAgger): PLANNER (e.g. model, with --model DIR) drives the robot in closed loop instead,\n"
     "the expert taking a replan over with probability B (default 0); every kept frame is labelled with\n"
     "the expert's plan from the state the driver reached.\n"
-    "render draws the camera view beside a top-down view (people, motion, expert trajectory, LiDAR).";
+    "render draws the camera view beside a top-down view (people, motion, expert trajectory, LiDAR).\n"
+    "Older forms: olivia sim --out DIR --families a,b ... (= generate; --families = --scenario),\n"
+    "olivia sim --render FAMILY --seed S --png FILE.png (= render).";
 
 struct Args {
-  std::string out, png, scenario, split = "train", driver, model, controller;
+  std::string out, png, scenario, split = "train", driver, model, controller, image_size = "160x120";
   double expert_mix = 0;
   int episodes = -1, count = -1, frames = 8, threads = 0, width = 160, height = 120;
   std::uint64_t seed = 0;
   double time = 3.0;
-  bool render = false, families = false, no_lidar = false;
+  bool render = false, no_lidar = false;
 };
 
-[[noreturn]] void usage_error(const std::string& m) { throw Error(ErrorKind::kInvalidArgument, m + " (see olivia sim --help)"); }
+[[noreturn]] void sim_usage_error(const std::string& m) { usage_error(m + " (see olivia sim --help)"); }
 
-int to_int(const std::string& flag, const std::string& v) {
-  try {
-    std::size_t used = 0;
-    const long x = std::stol(v, &used);
-    if (used != v.size()) throw std::invalid_argument(v);
-    return static_cast<int>(x);
-  } catch (const std::exception&) {
-    usage_error(flag + " needs an integer, got '" + v + "'");
-  }
+// "WxH" with positive W and H; false otherwise.
+bool parse_size(const std::string& v, int& w, int& h) {
+  const auto x = v.find('x');
+  if (x == std::string::npos) return false;
+  return CLI::detail::lexical_cast(v.substr(0, x), w) && CLI::detail::lexical_cast(v.substr(x + 1), h) && w > 0 &&
+         h > 0;
 }
 
-Args parse(const std::vector<std::string>& argv) {
-  Args a;
-  std::size_t i = 0;
-  if (!argv.empty() && argv[0] == "generate") ++i;
-  else if (!argv.empty() && argv[0] == "render") a.render = true, ++i;
-  else if (!argv.empty() && argv[0] == "families") a.families = true, ++i;
-  for (; i < argv.size(); ++i) {
-    const std::string& f = argv[i];
-    auto value = [&]() -> const std::string& {
-      if (i + 1 >= argv.size()) usage_error(f + " needs a value");
-      return argv[++i];
-    };
-    if (f == "--out") a.out = value();
-    else if (f == "--png") a.png = value();
-    else if (f == "--scenario" || f == "--families") a.scenario = value();
-    else if (f == "--render") a.render = true, a.scenario = value();
-    else if (f == "--split") a.split = value();
-    else if (f == "--episodes") a.episodes = to_int(f, value());
-    else if (f == "--count") a.count = to_int(f, value());
-    else if (f == "--frames-per-episode") a.frames = to_int(f, value());
-    else if (f == "--threads") a.threads = to_int(f, value());
-    else if (f == "--seed") a.seed = static_cast<std::uint64_t>(to_int(f, value()));
-    else if (f == "--time") a.time = std::stod(value());
-    else if (f == "--driver") a.driver = value();
-    else if (f == "--model") a.model = value();
-    else if (f == "--controller") a.controller = value();
-    else if (f == "--expert-mix") {
-      const std::string v = value();
-      try {
-        std::size_t used = 0;
-        a.expert_mix = std::stod(v, &used);
-        if (used != v.size()) throw std::invalid_argument(v);
-      } catch (const std::exception&) {
-        usage_error("--expert-mix needs a number in [0, 1], got '" + v + "'");
-      }
-    }
-    else if (f == "--no-lidar") a.no_lidar = true;
-    else if (f == "--image-size") {
-      const std::string v = value();
-      const auto x = v.find('x');
-      if (x == std::string::npos) usage_error("--image-size needs WxH, got '" + v + "'");
-      a.width = to_int(f, v.substr(0, x));
-      a.height = to_int(f, v.substr(x + 1));
-    } else usage_error("unknown option '" + f + "'");
-  }
-  return a;
+CLI::Validator image_size_check() {
+  return CLI::Validator(
+      [](std::string& v) {
+        int w = 0, h = 0;
+        return parse_size(v, w, h) ? std::string{} : "needs WxH, got '" + v + "'";
+      },
+      "", "WxH");
 }
 
 std::vector<std::string> split_list(const std::string& s) {
@@ -133,7 +86,7 @@ std::string duration(double s) {
 }
 
 int run_generate(const Args& a) {
-  if (a.out.empty()) usage_error("generate needs --out DIR");
+  if (a.out.empty()) sim_usage_error("generate needs --out DIR");
   sim::DatasetConfig c;
   c.out = a.out;
   c.split = sim::parse_dataset_split(a.split);
@@ -151,7 +104,7 @@ int run_generate(const Args& a) {
   if (!a.controller.empty()) c.driver_options["controller"] = a.controller;
   c.expert_mix = a.expert_mix;
   if (a.driver.empty() && (!a.model.empty() || !a.controller.empty()))
-    usage_error("--model and --controller need --driver");
+    sim_usage_error("--model and --controller need --driver");
   c.validate();
   if (!c.driver.empty()) {
     sim::make_planner(c.driver, c.driver_options);  // a bad name or model fails now
@@ -199,8 +152,8 @@ int run_generate(const Args& a) {
 
 int run_render(const Args& a) {
   const std::string out = !a.png.empty() ? a.png : a.out;
-  if (a.scenario.empty() || out.empty()) usage_error("render needs --scenario NAME and --out FILE.png");
-  if (!sim::is_family(a.scenario)) usage_error("unknown family '" + a.scenario + "'");
+  if (a.scenario.empty() || out.empty()) sim_usage_error("render needs --scenario NAME and --out FILE.png");
+  if (!sim::is_family(a.scenario)) sim_usage_error("unknown family '" + a.scenario + "'");
   const auto frames = sim::rollout_episode(a.scenario, a.seed, 100000);
   if (frames.empty()) throw Error(ErrorKind::kInternal, "the episode has no frames");
   const sim::EpisodeFrame* best = &frames.front();
@@ -225,19 +178,100 @@ int run_render(const Args& a) {
   return kExitOk;
 }
 
-int run_sim(const std::vector<std::string>& argv) {
-  const Args a = parse(argv);
-  if (a.families) {
+void add_seed_and_size(CLI::App* sub, Args& a) {
+  sub->add_option("--seed", a.seed, "base seed")->type_name("S");
+  sub->add_option("--image-size", a.image_size, "camera image size")->check(image_size_check())->type_name("WxH");
+}
+
+// The flags of `sim generate`; also taken by `sim` itself (the older form).
+void add_generate_options(CLI::App* sub, Args& a) {
+  sub->add_option("--out", a.out, "the data set directory to write")->type_name("DIR");
+  sub->add_option("--scenario,--families", a.scenario,
+                  "scenario families: NAME[,NAME...], all, paper4, train or held_out (default: the split's)")
+      ->type_name("NAME");
+  sub->add_option("--split", a.split, "seed offset and default families")
+      ->check(CLI::IsMember({"train", "val", "test", "heldout", "held_out", "novel", "all"}))
+      ->type_name("SPLIT");
+  sub->add_option("--episodes", a.episodes, "episodes to roll out (default 10)")
+      ->check(CLI::Range(1, 100000000))
+      ->default_str("")
+      ->type_name("N");
+  sub->add_option("--count", a.count, "samples wanted instead: N = ceil(SAMPLES / K)")
+      ->check(CLI::Range(1, 1000000000))
+      ->default_str("")
+      ->type_name("SAMPLES");
+  sub->add_option("--frames-per-episode", a.frames, "frames kept per episode")
+      ->check(CLI::Range(1, 100000))
+      ->type_name("K");
+  add_seed_and_size(sub, a);
+  sub->add_option("--threads", a.threads, "worker threads (0: one per core)")
+      ->check(CLI::Range(0, 1024))
+      ->type_name("T");
+  sub->add_flag("--no-lidar", a.no_lidar, "write no LiDAR scans");
+  sub->add_option("--driver", a.driver, "DAgger: this planner drives instead of the expert")->type_name("PLANNER");
+  sub->add_option("--model", a.model, "the model directory of --driver model")
+      ->check(existing_dir())
+      ->type_name("DIR");
+  sub->add_option("--controller", a.controller, "how --driver's plan is followed")
+      ->check(CLI::IsMember({"follower", "nc"}))
+      ->type_name("C");
+  sub->add_option("--expert-mix", a.expert_mix, "probability that the expert takes a replan over from --driver")
+      ->check(between(0, 1))
+      ->type_name("B");
+}
+
+void add_render_options(CLI::App* sub, Args& a) {
+  sub->add_option("--time", a.time, "the moment to draw, seconds into the episode")->check(at_least(0))->type_name("SECONDS");
+}
+
+int run_sim(Args a) {
+  parse_size(a.image_size, a.width, a.height);
+  return a.render ? run_render(a) : run_generate(a);
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<Args>();
+  CLI::App* sim = root.add_subcommand(
+      "sim", "synthetic world: generate data sets (manifest.jsonl, images/, lidar/), render a scenario");
+  sim->footer(kFooter);  // before the subcommands: they inherit it
+
+  CLI::App* gen = sim->add_subcommand("generate", "write a data set: manifest.jsonl, images/, lidar/");
+  add_generate_options(gen, *a);
+  gen->get_option("--out")->required();
+  on_run(gen, [a] { return run_sim(*a); });
+
+  CLI::App* render = sim->add_subcommand("render", "draw a scenario: the camera view beside a top-down view");
+  render->add_option("--scenario", a->scenario, "the scenario family")->required()->type_name("NAME");
+  render->add_option("--out", a->out, "the PNG to write")->required()->type_name("FILE.png");
+  add_seed_and_size(render, *a);
+  add_render_options(render, *a);
+  on_run(render, [a] {
+    a->render = true;
+    return run_sim(*a);
+  });
+
+  CLI::App* families = sim->add_subcommand("families", "list the scenario families and their split");
+  on_run(families, [] {
     for (const auto& f : sim::scenario_families())
       std::printf("%-32s %s\n", f.c_str(), sim::is_held_out(f) ? "heldout" : "train");
     return kExitOk;
-  }
-  return a.render ? run_render(a) : run_generate(a);
+  });
+
+  // The older forms: `olivia sim --out DIR ...` generates, `olivia sim --render F --png P` renders.
+  const std::string older = "older form (olivia sim --out DIR ... / olivia sim --render F --png P)";
+  add_generate_options(sim, *a);
+  add_render_options(sim, *a);
+  sim->add_option("--render", a->scenario, "render this family (= sim render --scenario)")
+      ->type_name("FAMILY")
+      ->each([a](const std::string&) { a->render = true; });
+  sim->add_option("--png", a->png, "the PNG of --render")->type_name("FILE.png");
+  for (CLI::Option* o : sim->get_options())
+    if (o != sim->get_help_ptr() && o != sim->get_help_all_ptr()) o->group(older);
+  on_run(sim, [a] { return run_sim(*a); });
 }
 
 }  // namespace
 
-OLIVIA_CLI_COMMAND("sim", "synthetic world: generate data sets (manifest.jsonl, images/, lidar/), render a scenario",
-                   kUsage, run_sim);
+OLIVIA_CLI_COMMAND("sim", setup);
 
 }  // namespace olivia::cli

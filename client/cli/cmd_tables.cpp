@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <filesystem>
+#include <memory>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -33,17 +35,11 @@
 namespace olivia::cli {
 namespace {
 
-struct TablesArgs {
-  bool table1 = false, table2 = false;
-  std::string model = "model/default";
+// TablesArgs with the seed range and the ablations parsed.
+struct Tables {
+  const TablesArgs& a;
+  unsigned long long seed_first, seed_last;
   std::vector<std::pair<std::string, std::string>> ablations;  // label, dir
-  bool zeroed_ablations = false;  // w/o E_I, E_T, E_L: the full model with that input zeroed
-  unsigned long long seed_first = 1000, seed_last = 1009;
-  std::string held_out = "yield_to_vulnerable";
-  unsigned long long buffer_seed = 500;
-  int buffer = 50;
-  model::FineTuneSettings llu;  // the daemon's defaults; --llu-lr and --llu-steps override
-  int jobs = 2;
 };
 
 struct Row {
@@ -53,8 +49,9 @@ struct Row {
 
 using Factory = std::function<std::unique_ptr<sim::Planner>()>;
 
-Row run_many(const std::string& family, const Factory& make, const TablesArgs& a) {
-  std::vector<sim::EpisodeMetrics> ms(a.seed_last - a.seed_first + 1);
+Row run_many(const std::string& family, const Factory& make, const Tables& t) {
+  const TablesArgs& a = t.a;
+  std::vector<sim::EpisodeMetrics> ms(t.seed_last - t.seed_first + 1);
   std::atomic<std::size_t> next{0};
   std::mutex mu;
   std::string err;
@@ -62,7 +59,7 @@ Row run_many(const std::string& family, const Factory& make, const TablesArgs& a
     for (std::size_t i; (i = next++) < ms.size();) {
       try {
         auto p = make();
-        ms[i] = sim::run_episode(family, a.seed_first + i, *p);
+        ms[i] = sim::run_episode(family, t.seed_first + i, *p);
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> l(mu);
         err = e.what();
@@ -96,7 +93,8 @@ std::string fmt(double v) {
   return b;
 }
 
-int table1(const TablesArgs& a) {
+int table1(const Tables& t) {
+  const TablesArgs& a = t.a;
   auto pipe = model::Pipeline::load(a.model);
   std::vector<std::pair<std::string, Factory>> planners = {
       {"OLiVia-Nav", [&] { return make_model_planner(pipe, false, "model"); }},
@@ -107,7 +105,7 @@ int table1(const TablesArgs& a) {
   for (const auto& fam : sim::paper_families())
     for (const auto& [name, make] : planners) {
       const double t0 = now_seconds();
-      const Row r = run_many(fam, make, a);
+      const Row r = run_many(fam, make, t);
       std::cout << "| " << fam << " | " << name << " | " << fmt(r.mse) << " | " << fmt(r.hd) << " | "
                 << fmt(r.psv) << " | " << fmt(r.success) << " |" << std::endl;
       std::cerr << fam << " " << name << ": " << static_cast<int>(now_seconds() - t0) << " s\n";
@@ -178,16 +176,17 @@ std::shared_ptr<const model::Pipeline> zeroed(const std::shared_ptr<const model:
                                      p->tsm(), c, p->bank().captions());
 }
 
-int table2(const TablesArgs& a) {
+int table2(const Tables& t) {
+  const TablesArgs& a = t.a;
   using Loader = std::function<std::shared_ptr<const model::Pipeline>()>;
   std::vector<std::pair<std::string, Loader>> models = {{"OLiVia-Nav", [&] { return model::Pipeline::load(a.model); }}};
-  for (const auto& [label, dir] : a.ablations) models.emplace_back(label, [dir = dir] { return model::Pipeline::load(dir); });
+  for (const auto& [label, dir] : t.ablations) models.emplace_back(label, [dir = dir] { return model::Pipeline::load(dir); });
   if (a.zeroed_ablations) {
     for (const auto& [label, what] : std::vector<std::pair<std::string, std::string>>{
              {"w/o E_I (zeroed)", "image"}, {"w/o E_T (zeroed)", "text"}, {"w/o E_L (zeroed)", "lidar"}})
       models.emplace_back(label, [&a, what = what] { return zeroed(model::Pipeline::load(a.model), what); });
   }
-  std::cout << "Held-out family: " << a.held_out << ", seeds " << a.seed_first << ".." << a.seed_last
+  std::cout << "Held-out family: " << a.held_out << ", seeds " << t.seed_first << ".." << t.seed_last
             << "; LLU buffer |B| = " << a.buffer << " frames from seeds " << a.buffer_seed << "+\n\n"
             << "| model | MSE before | MSE after LLU | Hausdorff before | Hausdorff after | PSV before | PSV after |\n"
                "|---|---|---|---|---|---|---|\n";
@@ -195,8 +194,8 @@ int table2(const TablesArgs& a) {
     auto before = load();
     const Buffer buf = make_buffer(*before, a);
     auto after = llu_update(*before, buf, a);
-    const Row r0 = run_many(a.held_out, [&] { return make_model_planner(before, false, "model"); }, a);
-    const Row r1 = run_many(a.held_out, [&] { return make_model_planner(after, false, "model"); }, a);
+    const Row r0 = run_many(a.held_out, [&] { return make_model_planner(before, false, "model"); }, t);
+    const Row r1 = run_many(a.held_out, [&] { return make_model_planner(after, false, "model"); }, t);
     std::cout << "| " << label << " | " << fmt(r0.mse) << " | " << fmt(r1.mse) << " | " << fmt(r0.hd) << " | "
               << fmt(r1.hd) << " | " << fmt(r0.psv) << " | " << fmt(r1.psv) << " |" << std::endl;
   }
@@ -205,52 +204,74 @@ int table2(const TablesArgs& a) {
 
 }  // namespace
 
-int run_tables(const std::vector<std::string>& args) {
-  TablesArgs a;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& k = args[i];
-    auto v = [&]() -> std::string {
-      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
-      return args[++i];
-    };
-    if (k == "--table1") a.table1 = true;
-    else if (k == "--table2") a.table2 = true;
-    else if (k == "--model") a.model = v();
-    else if (k == "--ablation") {
-      const std::string s = v();
-      const auto eq = s.find('=');
-      if (eq == std::string::npos) throw Error(ErrorKind::kInvalidArgument, "--ablation LABEL=DIR");
-      a.ablations.emplace_back(s.substr(0, eq), s.substr(eq + 1));
-    } else if (k == "--zeroed-ablations") {
-      a.zeroed_ablations = true;
-    } else if (k == "--seeds") {
-      const std::string s = v();
-      const auto d = s.find("..");
-      a.seed_first = std::stoull(s.substr(0, d));
-      a.seed_last = d == std::string::npos ? a.seed_first : std::stoull(s.substr(d + 2));
-    } else if (k == "--held-out") a.held_out = v();
-    else if (k == "--buffer") a.buffer = std::stoi(v());
-    else if (k == "--llu-steps" || k == "--llu-epochs") a.llu.llu_steps = std::stoi(v());  // full-batch steps
-    else if (k == "--llu-lr") a.llu.lr = std::stof(v());
-    else if (k == "--jobs") a.jobs = std::stoi(v());
-    else throw Error(ErrorKind::kInvalidArgument, "unknown flag " + k);
+int run_tables(const TablesArgs& a) {
+  if (!a.table1 && !a.table2) usage_error("give --table1 or --table2");
+  const SeedRange seeds = parse_seed_range(a.seeds);
+  Tables t{a, seeds.first, seeds.last, {}};
+  for (const auto& s : a.ablations) {
+    const auto eq = s.find('=');
+    t.ablations.emplace_back(s.substr(0, eq), s.substr(eq + 1));
   }
-  if (!a.table1 && !a.table2) throw Error(ErrorKind::kInvalidArgument, "--table1 or --table2");
   model::set_num_threads(1);
-  if (a.table1) table1(a);
-  if (a.table2) table2(a);
+  if (a.table1) table1(t);
+  if (a.table2) table2(t);
   return kExitOk;
 }
 
-OLIVIA_CLI_COMMAND("tables", "reproduce the paper's Table I / Table II in the closed-loop harness",
-                   "olivia tables --table1|--table2 [--model DIR] [--ablation 'w/o E_I=DIR' ...] [--zeroed-ablations]\n"
-                   "              [--seeds 1000..1009] [--held-out FAMILY] [--buffer 50]\n"
-                   "              [--llu-steps 30] [--llu-lr 1e-5] [--jobs 2]\n"
-                   "Seeds are held out from training (training data uses seeds 0..N-1).\n"
-                   "--zeroed-ablations adds w/o E_I, E_T, E_L as the full model with that input zeroed\n"
-                   "at inference (not retrained). The LLU is the daemon's llu_update with its defaults\n"
-                   "(oliviad --llu-steps, --llu-lr; --llu-epochs is the old name of --llu-steps).\n"
-                   "Same as `olivia eval --table1|--table2 ...`.",
-                   run_tables);
+void add_tables_options(CLI::App* app, TablesArgs& a, bool shared) {
+  const std::string group = "tables (--table1, --table2)";
+  app->add_flag("--table1", a.table1, "Table I: the paper scenarios x {OLiVia-Nav, dwa_social, cv_dwa}")->group(group);
+  app->add_flag("--table2", a.table2, "Table II: OLiVia-Nav and ablations before and after one LLU update")
+      ->group(group);
+  if (shared) {
+    app->add_option("--model", a.model, "the full model")->check(existing_dir())->type_name("DIR")->group(group);
+    app->add_option("--seeds", a.seeds, "test seeds, held out from training")
+        ->check(seed_range_check())
+        ->type_name("A..B")
+        ->group(group);
+    app->add_option("--jobs", a.jobs, "episodes in parallel")->check(CLI::Range(1, 1024))->type_name("N")->group(group);
+  }
+  app->add_option("--ablation", a.ablations, "a retrained ablation, e.g. 'w/o E_I=DIR' (repeats)")
+      ->allow_extra_args(false)
+      ->default_str("")
+      ->type_name("LABEL=DIR")
+      ->check(CLI::Validator(
+          [](std::string& s) {
+            const auto eq = s.find('=');
+            if (eq == std::string::npos || eq == 0) return "needs LABEL=DIR, got '" + s + "'";
+            std::error_code ec;
+            if (!std::filesystem::is_directory(s.substr(eq + 1), ec)) return "no directory " + s.substr(eq + 1);
+            return std::string{};
+          },
+          "", "ABLATION"))
+      ->group(group);
+  app->add_flag("--zeroed-ablations", a.zeroed_ablations,
+                "add w/o E_I, E_T, E_L: the full model with that input zeroed at inference (not retrained)")
+      ->group(group);
+  app->add_option("--held-out", a.held_out, "Table II's held-out scenario family")->type_name("FAMILY")->group(group);
+  app->add_option("--buffer", a.buffer, "LLU buffer frames |B|")->check(CLI::Range(1, 100000))->type_name("N")->group(group);
+  app->add_option("--llu-steps,--llu-epochs", a.llu.llu_steps,
+                  "full-batch LLU steps (oliviad --llu-steps; --llu-epochs is the old name)")
+      ->check(CLI::Range(0, 1000000))
+      ->type_name("N")
+      ->group(group);
+  app->add_option("--llu-lr", a.llu.lr, "LLU learning rate (oliviad --llu-lr)")->check(at_least(0))->type_name("LR")->group(group);
+}
+
+namespace {
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<TablesArgs>();
+  CLI::App* sub = root.add_subcommand("tables", "reproduce the paper's Table I / Table II in the closed-loop harness");
+  sub->footer(
+      "Seeds are held out from training (training data uses seeds 0..N-1). The LLU is the daemon's\n"
+      "llu_update with its defaults. Same as `olivia eval --table1|--table2 ...`.");
+  add_tables_options(sub, *a, true);
+  on_run(sub, [a] { return run_tables(*a); });
+}
+
+}  // namespace
+
+OLIVIA_CLI_COMMAND("tables", setup);
 
 }  // namespace olivia::cli

@@ -30,6 +30,7 @@ struct TrainArgs {
   std::size_t max_samples = 0;
   int bank_size = 64;
   int max_tokens = 248;  // training truncates token rows to this (SC-CLIP, E_T of D_TSM)
+  std::vector<std::string> zero;  // --zero image|lidar|text|goal (repeats)
   model::InputMask mask;
   StageOptions sc{6, 64, 5e-4f, 0.01f, 3, 0, 0.05f};
   StageOptions tpn{40, 32, 1e-3f, 1e-4f, 6, 0, 0.05f};
@@ -43,62 +44,15 @@ std::string iso_now() {
   return buf;
 }
 
-TrainArgs parse(const std::vector<std::string>& args) {
-  TrainArgs a;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& k = args[i];
-    auto v = [&]() -> std::string {
-      if (i + 1 >= args.size()) throw Error(ErrorKind::kInvalidArgument, k + " needs a value");
-      return args[++i];
-    };
-    if (k == "--data") a.data = v();
-    else if (k == "--out") a.out = v();
-    else if (k == "--preset") a.preset = v();
-    else if (k == "--stage") a.stage = v();
-    else if (k == "--init") a.init = v();
-    else if (k == "--seed") a.seed = std::stoull(v());
-    else if (k == "--resume") a.resume = true;
-    else if (k == "--keep-checkpoints") a.keep_checkpoints = true;
-    else if (k == "--warm-tpn") a.warm_tpn = true;
-    else if (k == "--clearance-weight") a.tpn.clearance_weight = std::stof(v());
-    else if (k == "--lr-tpn") a.tpn.lr = std::stof(v());
-    else if (k == "--tsm-text") {
-      a.tsm_text = v();
-      if (a.tsm_text != "retrieved" && a.tsm_text != "caption")
-        throw Error(ErrorKind::kInvalidArgument, "--tsm-text retrieved|caption");
-    }
-    else if (k == "--threads") a.threads = std::stoi(v());
-    else if (k == "--max-samples") a.max_samples = std::stoull(v());
-    else if (k == "--bank-size") a.bank_size = std::stoi(v());
-    else if (k == "--max-tokens") a.max_tokens = std::stoi(v());
-    else if (k == "--epochs") a.sc.epochs = a.tpn.epochs = a.tsm.epochs = std::stoi(v());
-    else if (k == "--epochs-sc-clip") a.sc.epochs = std::stoi(v());
-    else if (k == "--epochs-tpn") a.tpn.epochs = std::stoi(v());
-    else if (k == "--epochs-tsm") a.tsm.epochs = std::stoi(v());
-    else if (k == "--minutes-sc-clip") a.sc.minutes = std::stod(v());
-    else if (k == "--minutes-tpn") a.tpn.minutes = std::stod(v());
-    else if (k == "--minutes-tsm") a.tsm.minutes = std::stod(v());
-    else if (k == "--zero") {
-      const std::string z = v();
-      if (z == "image") a.mask.zero_image = true;
-      else if (z == "lidar") a.mask.zero_lidar = true;
-      else if (z == "text") a.mask.zero_text = true;
-      else if (z == "goal") a.mask.zero_goal = true;
-      else throw Error(ErrorKind::kInvalidArgument, "--zero image|lidar|text|goal");
-    } else throw Error(ErrorKind::kInvalidArgument, "unknown flag " + k);
+int run_train(TrainArgs a) {
+  for (const auto& z : a.zero) {
+    a.mask.zero_image = a.mask.zero_image || z == "image";
+    a.mask.zero_lidar = a.mask.zero_lidar || z == "lidar";
+    a.mask.zero_text = a.mask.zero_text || z == "text";
+    a.mask.zero_goal = a.mask.zero_goal || z == "goal";
   }
-  if (a.data.empty() || a.out.empty()) throw Error(ErrorKind::kInvalidArgument, "--data and --out are required");
-  if (a.stage != "all" && a.stage != "sc_clip" && a.stage != "tpn" && a.stage != "tsm")
-    throw Error(ErrorKind::kInvalidArgument, "--stage sc_clip|tpn|tsm|all");
   if (a.stage != "all" && a.stage != "sc_clip" && a.init.empty())
-    throw Error(ErrorKind::kInvalidArgument, "--stage " + a.stage + " needs --init MODEL_DIR (the earlier stages)");
-  if (a.warm_tpn && a.init.empty())
-    throw Error(ErrorKind::kInvalidArgument, "--warm-tpn needs --init MODEL_DIR (the TPN to start from)");
-  return a;
-}
-
-int run_train(const std::vector<std::string>& argv) {
-  const TrainArgs a = parse(argv);
+    usage_error("--stage " + a.stage + " needs --init MODEL_DIR (the earlier stages)");
   const double t_start = now_seconds();
   model::set_num_threads(a.threads);
   const fs::path out(a.out);
@@ -107,9 +61,6 @@ int run_train(const std::vector<std::string>& argv) {
   const fs::path ckpt = out / "checkpoints";
   fs::create_directories(ckpt);
   StageContext ctx{ckpt, a.resume, a.seed};
-  std::ostringstream cmd;
-  cmd << "olivia train";
-  for (const auto& s : argv) cmd << " " << s;
 
   // Model parts: from --init (a finished version) or fresh.
   std::shared_ptr<model::ClipModel> clip;
@@ -226,7 +177,7 @@ int run_train(const std::vector<std::string>& argv) {
       {"dataset_roles", "D_SC and D_TPN are these frames; D_TSM is built from the trained TPN's predictions"},
       {"seed", a.seed},
       {"preset", a.preset},
-      {"command", cmd.str()},
+      {"command", command_line()},
       {"inputs", a.mask},
       {"metrics", metrics},
       {"created_at", iso_now()}};
@@ -247,25 +198,96 @@ int run_train(const std::vector<std::string>& argv) {
   return kExitOk;
 }
 
-}  // namespace
-
-OLIVIA_CLI_COMMAND(
-    "train", "train OLiVia-Nav (SC-CLIP, TPN, TSM) and write a model version directory",
-    "olivia train --data DIR --out MODEL_DIR [--preset lite] [--stage sc_clip|tpn|tsm|all]\n"
-    "             [--init MODEL_DIR] [--seed N] [--epochs N] [--epochs-sc-clip N] [--epochs-tpn N]\n"
-    "             [--epochs-tsm N] [--minutes-sc-clip M] [--minutes-tpn M] [--minutes-tsm M]\n"
-    "             [--zero image|lidar|text|goal] [--threads T] [--max-samples N] [--bank-size N]\n"
-    "             [--max-tokens N (truncate captions in training; default 248)]\n"
-    "             [--resume] [--keep-checkpoints] [--warm-tpn] [--clearance-weight W] [--lr-tpn LR]\n"
-    "             [--tsm-text retrieved|caption]\n"
+constexpr const char* kFooter =
     "Stages (paper VI): sc_clip (Eq. 3 on D_SC), tpn (WTA on D_TPN), tsm (CE on k*, D_TSM built\n"
     "from the trained TPN). --stage tpn|tsm starts from --init's earlier stages; --warm-tpn\n"
     "also starts the TPN from --init's (a DAgger round continues training on aggregated data);\n"
     "--clearance-weight W adds the clearance loss (every mode away from LiDAR obstacles) to WTA;\n"
     "--tsm-text: the TSM learns from the bank caption retrieved for the frame, as at inference\n"
-    "(default), or from the frame's own caption. Checkpoints per\n"
-    "epoch in MODEL_DIR/checkpoints/ with the AdamW moments (--resume continues where it stopped). --zero trains\n"
-    "an ablation with that input zeroed (recorded in config.json and used at inference).",
-    run_train);
+    "(default), or from the frame's own caption. Checkpoints per epoch in MODEL_DIR/checkpoints/\n"
+    "with the AdamW moments (--resume continues where it stopped). --zero trains an ablation with\n"
+    "that input zeroed (recorded in config.json and used at inference).";
+
+void add_stage_options(CLI::App* sub, const std::string& flag, const std::string& stage, StageOptions& o) {
+  sub->add_option("--epochs-" + flag, o.epochs, stage + " epochs")->check(CLI::Range(0, 1000000))->type_name("N");
+  sub->add_option("--minutes-" + flag, o.minutes, "stop " + stage + " after the epoch that passes M minutes (0: no limit)")
+      ->check(at_least(0))
+      ->type_name("M");
+}
+
+void setup(CLI::App& root) {
+  auto a = std::make_shared<TrainArgs>();
+  CLI::App* sub =
+      root.add_subcommand("train", "train OLiVia-Nav (SC-CLIP, TPN, TSM) and write a model version directory");
+  sub->footer(kFooter);
+  sub->add_option("--data", a->data, "data set directories (olivia sim generate), concatenated")
+      ->required()
+      ->type_name("DIR[,DIR...]")
+      ->check(CLI::Validator(
+          [](std::string& list) {
+            std::stringstream ss(list);
+            std::string dir;
+            int n = 0;
+            while (std::getline(ss, dir, ',')) {
+              if (dir.empty()) continue;
+              ++n;
+              std::error_code ec;
+              if (!fs::is_directory(dir, ec)) return "Directory does not exist: " + dir;
+            }
+            return n > 0 ? std::string{} : std::string("no directory given");
+          },
+          "", "DATA_DIRS"));
+  sub->add_option("--out", a->out, "the model version directory to write")->required()->type_name("MODEL_DIR");
+  sub->add_option("--preset", a->preset, "the model size (ignored with --init)")
+      ->check(CLI::IsMember({"lite", "vitb16"}))
+      ->type_name("NAME");
+  sub->add_option("--stage", a->stage, "which stages to train")
+      ->check(CLI::IsMember({"sc_clip", "tpn", "tsm", "all"}))
+      ->type_name("STAGE");
+  auto* init = sub->add_option("--init", a->init, "a finished model version to start from")
+                   ->check(existing_dir())
+                   ->type_name("MODEL_DIR");
+  sub->add_option("--seed", a->seed, "seed of the initial weights and the shuffles")->type_name("N");
+  sub->add_option("--epochs", a->sc.epochs, "epochs of every stage (then --epochs-<stage> override)")
+      ->check(CLI::Range(0, 1000000))
+      ->each([a](const std::string& v) { a->tpn.epochs = a->tsm.epochs = std::atoi(v.c_str()); })
+      ->default_str("")
+      ->type_name("N");
+  add_stage_options(sub, "sc-clip", "SC-CLIP", a->sc);
+  add_stage_options(sub, "tpn", "TPN", a->tpn);
+  add_stage_options(sub, "tsm", "TSM", a->tsm);
+  sub->add_option("--zero", a->zero, "train an ablation with this input zeroed (repeats)")
+      ->check(CLI::IsMember({"image", "lidar", "text", "goal"}))
+      ->allow_extra_args(false)
+      ->default_str("")
+      ->type_name("INPUT");
+  sub->add_option("--threads", a->threads, "threads for the matrix products and the data loading")
+      ->check(CLI::Range(1, 1024))
+      ->type_name("T");
+  sub->add_option("--max-samples", a->max_samples, "read at most N samples of each data set (0: all)")
+      ->check(CLI::Range(0, 2000000000))
+      ->type_name("N");
+  sub->add_option("--bank-size", a->bank_size, "captions in the text bank D_T")
+      ->check(CLI::Range(1, 100000000))
+      ->type_name("N");
+  sub->add_option("--max-tokens", a->max_tokens, "truncate captions to N tokens in training")
+      ->check(CLI::Range(3, 1000000))
+      ->type_name("N");
+  sub->add_flag("--resume", a->resume, "continue from the checkpoints in MODEL_DIR/checkpoints/");
+  sub->add_flag("--keep-checkpoints", a->keep_checkpoints, "keep the checkpoints inside the version");
+  sub->add_flag("--warm-tpn", a->warm_tpn, "start the TPN from --init's (a DAgger round)")->needs(init);
+  sub->add_option("--clearance-weight", a->tpn.clearance_weight, "weight of the TPN's clearance loss beside WTA")
+      ->check(at_least(0))
+      ->type_name("W");
+  sub->add_option("--lr-tpn", a->tpn.lr, "the TPN's learning rate")->check(at_least(0))->type_name("LR");
+  sub->add_option("--tsm-text", a->tsm_text, "the TSM's text input: the retrieved bank caption or the frame's own")
+      ->check(CLI::IsMember({"retrieved", "caption"}))
+      ->type_name("TEXT");
+  on_run(sub, [a] { return run_train(*a); });
+}
+
+}  // namespace
+
+OLIVIA_CLI_COMMAND("train", setup);
 
 }  // namespace olivia::cli

@@ -12,90 +12,63 @@
 
 namespace olivia::cli {
 
-const char* const kRemoteFlagsHelp =
-    "common flags:\n"
-    "  --server URL    oliviad to talk to (env OLIVIA_SERVER, default http://127.0.0.1:8080)\n"
-    "  --token T       bearer token (env OLIVIA_TOKEN)\n"
-    "  --timeout S     seconds to wait for an answer (default 30)\n"
-    "  --retries N     retries on 429/503 and connection failures (default 3)\n"
-    "  --json          machine-readable output on stdout\n"
+const char* const kRemoteFooter =
+    "global flags, before or after the command (olivia --help):\n"
+    "  --server URL (env OLIVIA_SERVER), --token T (env OLIVIA_TOKEN) or --token-file F,\n"
+    "  --timeout S, --retries N\n"
     "exit codes: 0 ok, 1 failed, 2 usage, 3 unreachable or not ready, 4 rejected (4xx)";
 
-void usage_error(const std::string& message) { throw Error(ErrorKind::kInvalidArgument, message); }
-
-bool Args::flag(const std::string& name) {
-  auto it = std::find(args_.begin(), args_.end(), name);
-  if (it == args_.end()) return false;
-  args_.erase(it);
-  return true;
+GlobalOptions& global_options() {
+  static GlobalOptions g;
+  return g;
 }
 
-std::optional<std::string> Args::value(const std::string& name) {
-  for (auto it = args_.begin(); it != args_.end(); ++it) {
-    if (*it == name) {
-      if (std::next(it) == args_.end()) usage_error(name + " needs a value");
-      std::string v = *std::next(it);
-      args_.erase(it, it + 2);
-      return v;
-    }
-    if (it->rfind(name + "=", 0) == 0) {
-      std::string v = it->substr(name.size() + 1);
-      args_.erase(it);
-      return v;
-    }
-  }
-  return std::nullopt;
+void add_global_options(CLI::App& root) {
+  GlobalOptions& g = global_options();
+  const std::string group = "global flags (remote commands; before or after the command)";
+  root.add_option("--server", g.server, "oliviad to talk to")
+      ->envname("OLIVIA_SERVER")
+      ->type_name("URL")
+      ->group(group);
+  root.add_option("--token", g.token, "bearer token")->envname("OLIVIA_TOKEN")->type_name("T")->group(group);
+  root.add_option("--token-file", g.token_file,
+                  "read the bearer token from file F (its first line; wins over --token and OLIVIA_TOKEN)")
+      ->check(existing_file())
+      ->type_name("F")
+      ->group(group);
+  root.add_option("--timeout", g.timeout, "seconds to wait for an answer")
+      ->check(CLI::Range(1, 86400))
+      ->type_name("S")
+      ->group(group);
+  root.add_option("--retries", g.retries, "retries on 429/503 and connection failures")
+      ->check(CLI::Range(0, 100))
+      ->type_name("N")
+      ->group(group);
 }
 
-std::vector<std::string> Args::values(const std::string& name) {
-  std::vector<std::string> out;
-  while (auto v = value(name)) out.push_back(*v);
-  return out;
+std::string global_token() {
+  const GlobalOptions& g = global_options();
+  if (g.token_file.empty()) return g.token;
+  std::ifstream in(g.token_file);
+  std::string token;
+  if (!in || !std::getline(in, token)) usage_error("--token-file " + g.token_file + ": cannot read a token");
+  while (!token.empty() && (token.back() == '\r' || token.back() == ' ' || token.back() == '\t')) token.pop_back();
+  if (token.empty()) usage_error("--token-file " + g.token_file + ": the first line is empty");
+  return token;
 }
 
-std::vector<std::string> Args::positional() {
-  for (const auto& a : args_) {
-    if (a.size() > 1 && a[0] == '-' && a != "-") usage_error("unknown option " + a);
-  }
-  return args_;
+void add_json_flag(CLI::App* sub, bool& json) {
+  sub->add_flag("--json", json, "machine-readable output on stdout");
 }
 
-std::int64_t parse_id(const std::string& text, const char* what) {
-  try {
-    std::size_t used = 0;
-    long long v = std::stoll(text, &used);
-    if (used == text.size() && v > 0) return v;
-  } catch (const std::exception&) {
-  }
-  usage_error(std::string(what) + ": '" + text + "' is not a positive id");
-}
-
-int parse_int(const std::string& text, const char* what) {
-  try {
-    std::size_t used = 0;
-    int v = std::stoi(text, &used);
-    if (used == text.size() && v >= 0) return v;
-  } catch (const std::exception&) {
-  }
-  usage_error(std::string(what) + ": '" + text + "' is not a number");
-}
-
-Remote take_remote_flags(Args& a) {
-  Remote r;
-  if (const char* s = std::getenv("OLIVIA_SERVER"); s && *s) r.config.server = s;
-  if (const char* t = std::getenv("OLIVIA_TOKEN"); t && *t) r.config.token = t;
-  if (auto s = a.value("--server")) r.config.server = *s;
-  if (auto t = a.value("--token")) r.config.token = *t;
-  if (auto t = a.value("--timeout")) r.config.read_timeout = std::chrono::seconds(parse_int(*t, "--timeout"));
-  if (auto n = a.value("--retries")) r.config.max_retries = parse_int(*n, "--retries");
-  r.json = a.flag("--json");
-  return r;
-}
-
-int run_remote(const std::string& command, const std::vector<std::string>& args,
-               const std::function<int(Args&, Remote&)>& body) {
-  Args a(args);
-  Remote remote = take_remote_flags(a);  // usage errors propagate to main (exit 2)
+int run_remote(const std::string& command, bool json, const std::function<int(Remote&)>& body) {
+  Remote remote;
+  const GlobalOptions& g = global_options();
+  remote.config.server = g.server;
+  remote.config.token = global_token();  // a usage error propagates to main (exit 2)
+  remote.config.read_timeout = std::chrono::seconds(g.timeout);
+  remote.config.max_retries = g.retries;
+  remote.json = json;
   auto report = [&](int code, const std::string& type, const std::string& message) {
     std::fprintf(stderr, "olivia %s: %s%s%s\n", command.c_str(), message.c_str(),
                  type.empty() ? "" : " (", type.empty() ? "" : (type + ")").c_str());
@@ -105,7 +78,7 @@ int run_remote(const std::string& command, const std::vector<std::string>& args,
     }
   };
   try {
-    return body(a, remote);
+    return body(remote);
   } catch (const client::UnreachableError& e) {
     report(0, e.type(), e.what());
     return kExitUnavailable;

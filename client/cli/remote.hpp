@@ -1,54 +1,50 @@
 // Shared by the remote commands of `olivia` (plan, retrieve, images, captions, jobs,
-// models): the common flags, a small argument reader, error -> exit code mapping and
-// table output. Local commands (embed, bench, sim, ...) do not use it.
+// models): the global flags (--server, --token, --token-file, --timeout, --retries,
+// accepted before or after the command), error -> exit code mapping and table output.
+// Local commands (embed, bench, sim, ...) do not use it.
 #pragma once
 
 #include <functional>
-#include <optional>
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "olivia/client/api.hpp"
 
 namespace olivia::cli {
 
-// The flags every remote command takes; appended to each command's usage.
-extern const char* const kRemoteFlagsHelp;
-
-// Reads flags out of a command's arguments. Unknown flags and missing values are
-// usage errors (olivia::Error kInvalidArgument -> exit 2).
-class Args {
- public:
-  explicit Args(std::vector<std::string> args) : args_(std::move(args)) {}
-  bool flag(const std::string& name);                           // --json
-  std::optional<std::string> value(const std::string& name);    // --image F or --image=F
-  std::vector<std::string> values(const std::string& name);     // repeatable
-  // Whatever is left: positional arguments. Throws on a leftover --flag.
-  std::vector<std::string> positional();
-  bool empty() const { return args_.empty(); }
-
- private:
-  std::vector<std::string> args_;
+// The global flags, parsed on the root application.
+struct GlobalOptions {
+  std::string server = "http://127.0.0.1:8080";  // --server, env OLIVIA_SERVER
+  std::string token;                              // --token, env OLIVIA_TOKEN
+  std::string token_file;                         // --token-file: wins over --token and OLIVIA_TOKEN
+  int timeout = 30;                               // --timeout, seconds
+  int retries = 3;                                // --retries
 };
+GlobalOptions& global_options();
+void add_global_options(CLI::App& root);
+// The token the global flags give: --token-file's first line (trailing newline and
+// spaces stripped) when given, else --token / OLIVIA_TOKEN. Empty for none.
+std::string global_token();
 
-[[noreturn]] void usage_error(const std::string& message);
-std::int64_t parse_id(const std::string& text, const char* what);
-int parse_int(const std::string& text, const char* what);
+// The footer of every remote command: where the global flags are, and the exit codes.
+extern const char* const kRemoteFooter;
+
+// Adds --json (machine-readable output on stdout) to a remote command.
+void add_json_flag(CLI::App* sub, bool& json);
 
 struct Remote {
   client::ClientConfig config;
   bool json = false;
 };
-// Takes --server, --token, --timeout, --retries and --json (env OLIVIA_SERVER, OLIVIA_TOKEN).
-Remote take_remote_flags(Args& a);
 
-// Runs a remote command body and maps failures to the documented exit codes:
-// unreachable or 503 -> 3, other 4xx -> 4, other errors -> 1, usage -> 2. With --json
-// the error is also printed on stdout as {"error": {"code", "type", "message"}}.
-int run_remote(const std::string& command, const std::vector<std::string>& args,
-               const std::function<int(Args&, Remote&)>& body);
+// Runs a remote command body with the client configured from the global flags and
+// maps failures to the documented exit codes: unreachable or 503 -> 3, other 4xx -> 4,
+// other errors -> 1, usage -> 2. With --json the error is also printed on stdout as
+// {"error": {"code", "type", "message"}}.
+int run_remote(const std::string& command, bool json, const std::function<int(Remote&)>& body);
 
 // Output helpers.
 void print_json(const nlohmann::json& j);  // pretty, one document, on stdout

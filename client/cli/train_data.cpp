@@ -14,6 +14,7 @@
 #include "olivia/model/error.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
+#include "sha256.hpp"
 
 namespace olivia::cli {
 
@@ -21,17 +22,7 @@ double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-std::string file_sha256(const std::filesystem::path& p) {
-  const std::string cmd = "sha256sum '" + p.string() + "' 2>/dev/null";
-  std::FILE* f = ::popen(cmd.c_str(), "r");
-  if (!f) return "";
-  char buf[128] = {0};
-  std::string out;
-  if (std::fgets(buf, sizeof buf, f)) out = buf;
-  ::pclose(f);
-  const auto sp = out.find(' ');
-  return sp == std::string::npos ? "" : "sha256:" + out.substr(0, sp);
-}
+std::string file_sha256(const std::filesystem::path& p) { return "sha256:" + file_sha256_hex(p); }
 
 namespace {
 std::string read_bytes(const std::filesystem::path& p) {

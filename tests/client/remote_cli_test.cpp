@@ -97,6 +97,36 @@ TEST_F(RemoteCli, UnreachableServerExits3WithAJsonError) {
   EXPECT_EQ(parse(out)["error"]["type"], "unreachable");
 }
 
+TEST_F(RemoteCli, GlobalFlagsBeforeOrAfterTheCommand) {
+  // Nothing listens on port 1: unreachable (3), not a usage error (2).
+  auto [rc, out] = olivia({"--server", "http://127.0.0.1:1", "--retries", "0", "jobs", "list", "--json"});
+  EXPECT_EQ(rc, 3) << out;
+  EXPECT_EQ(parse(out)["error"]["type"], "unreachable");
+  EXPECT_EQ(olivia({"jobs", "list", "--server", "http://127.0.0.1:1", "--retries", "0"}).first, 3);
+  EXPECT_EQ(olivia({"--server", fake.url(), "--retries", "0", "models", "list"}).first, 0);
+  EXPECT_EQ(olivia({"--retries", "x", "models", "list"}).first, 2);
+  EXPECT_EQ(olivia({"--bogus", "models", "list"}).first, 2);
+}
+
+TEST_F(RemoteCli, TokenFile) {
+  fake.required_token = "olv_cli-token-0123456789";
+  olivia::test::write_file(dir / "token", "olv_cli-token-0123456789\n");
+  olivia::test::write_file(dir / "wrong", "olv_wrong\n");
+  EXPECT_EQ(olivia(with_server({"--token-file", (dir / "token").string(), "models", "list"})).first, 0);
+  EXPECT_EQ(olivia(with_server({"models", "list", "--token-file", (dir / "wrong").string()})).first, 4);
+  // The file wins over --token and OLIVIA_TOKEN.
+  EXPECT_EQ(olivia(with_server({"models", "list", "--token", "olv_wrong", "--token-file", (dir / "token").string()}))
+                .first,
+            0);
+  EXPECT_EQ(shell("OLIVIA_TOKEN=olv_wrong \"$OLIVIA\" --token-file '" + (dir / "token").string() +
+                  "' models list --retries 0 --server " + fake.url())
+                .first,
+            0);
+  EXPECT_EQ(olivia(with_server({"models", "list", "--token-file", (dir / "missing").string()})).first, 2);
+  olivia::test::write_file(dir / "empty", "\n");
+  EXPECT_EQ(olivia(with_server({"models", "list", "--token-file", (dir / "empty").string()})).first, 2);
+}
+
 TEST_F(RemoteCli, RejectedRequestsExit4) {
   auto [rc, out] = olivia(with_server({"captions", "review", "--id", "999", "--accept", "--json"}));
   EXPECT_EQ(rc, 4);
