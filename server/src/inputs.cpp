@@ -246,12 +246,34 @@ model::LidarDecodeOptions lidar_options(const std::string& name, const ServerCon
   o.field = name;
   return o;
 }
+// "pointcloud2" is not a byte format (the message is JSON): the callers look for it first.
 model::LidarFormat format_from_name(const std::string& f, const std::string& name) {
   if (f == "xyz_f32" || f == "xyz" || f == "f32") return model::LidarFormat::kXyzF32;
+  if (f == "xyzi_f32" || f == "xyzi") return model::LidarFormat::kXyziF32;
   if (f == "pcd") return model::LidarFormat::kPcd;
   if (f == "json") return model::LidarFormat::kJson;
   if (f.empty() || f == "auto") return model::LidarFormat::kAuto;
-  bad_request(name + ".format: '" + f.substr(0, 40) + "' is not xyz_f32, pcd or json");
+  bad_request(name + ".format: '" + f.substr(0, 40) + "' is not xyz_f32, xyzi_f32, pcd, json or pointcloud2");
+}
+
+// A ROS sensor_msgs/PointCloud2 message: {"format": "pointcloud2", ...}, or the message
+// exactly as a ROS bridge serialises it (no "format"; "fields" and "point_step" tell).
+bool is_pointcloud2(const nlohmann::json& v) {
+  if (!v.is_object()) return false;
+  if (const auto* f = field(v, "format")) return f->is_string() && f->get_ref<const std::string&>() == "pointcloud2";
+  return v.contains("fields") && v.contains("point_step");
+}
+
+// The message's layout is checked before its data is decoded (a bad point_step is
+// named without decoding megabytes of base64); the bytes are read in place.
+model::PointCloud pointcloud2_from_json(const nlohmann::json& v, const std::string& name, const ServerConfig& c) {
+  const auto opts = lidar_options(name, c);
+  const auto layout = with_field(name, [&] { return model::pointcloud2_layout_from_json(v, opts); });
+  const auto* d = field(v, "data");
+  if (!d) bad_request(name + ".data: missing (the message's data bytes, base64)");
+  if (!d->is_string()) bad_request(name + ".data: expected a base64 string, got " + std::string(d->type_name()));
+  const std::string data = base64_decode(d->get_ref<const std::string&>(), name + ".data");
+  return with_field(name, [&] { return model::decode_pointcloud2(layout, data, opts); });
 }
 }  // namespace
 
@@ -265,6 +287,7 @@ model::PointCloud lidar_from_json(const nlohmann::json& v, const std::string& na
     o.field = name + ".points";
     return with_field(name, [&] { return model::decode_json_points(*pts, o); });
   }
+  if (is_pointcloud2(v)) return pointcloud2_from_json(v, name, c);
   const auto fmt = format_from_name(str_field(v, "format", name + ".format", false, 32), name);
   const auto data = base64_decode(str_field(v, "data", name + ".data", true, std::string::npos), name + ".data");
   if (fmt == model::LidarFormat::kXyzF32 && data.size() % 12 != 0) {
@@ -275,8 +298,24 @@ model::PointCloud lidar_from_json(const nlohmann::json& v, const std::string& na
 }
 
 model::PointCloud lidar_from_part(const FormPart& p, const std::string& format, const ServerConfig& c) {
-  auto fmt = format_from_name(format, "lidar");
-  if (fmt == model::LidarFormat::kAuto) fmt = model::lidar_format_from_content_type(p.content_type);
+  const bool pointcloud2 = format == "pointcloud2";
+  auto fmt = pointcloud2 ? model::LidarFormat::kJson : format_from_name(format, "lidar");
+  // No format named: a PCD header wins over the media type (curl -F lidar=@scan.pcd
+  // sends application/octet-stream), then the media type, then kAuto's sniffing.
+  if (fmt == model::LidarFormat::kAuto)
+    fmt = model::looks_like_pcd(p.content) ? model::LidarFormat::kPcd
+                                           : model::lidar_format_from_content_type(p.content_type);
+  if (fmt == model::LidarFormat::kJson) {
+    // Parsed here, within the request JSON limits: the part may be points or a message.
+    const auto j = parse_request_json(p.content, "lidar");
+    if (j.is_discarded())
+      bad_request(pointcloud2 ? "lidar: not valid JSON (lidar_format pointcloud2 expects a sensor_msgs/PointCloud2 "
+                                "message as JSON)"
+                              : "lidar: not valid JSON");
+    if (pointcloud2 || is_pointcloud2(j)) return pointcloud2_from_json(j, "lidar", c);
+    const auto opts = lidar_options("lidar", c);
+    return with_field("lidar", [&] { return model::decode_json_points(j, opts); });
+  }
   if (fmt == model::LidarFormat::kXyzF32 && p.content.size() % 12 != 0) {
     bad_request("lidar: expected float32 xyz triples, got " + std::to_string(p.content.size()) +
                 " bytes (not a multiple of 12)");

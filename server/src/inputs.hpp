@@ -54,10 +54,14 @@ model::ImageLimits image_limits(const ServerConfig& c);
 ImageUpload decode_image_upload(std::string bytes, const std::string& name, const ServerConfig& c,
                                 int model_image_size = 0);
 
-// LiDAR from a JSON value: {"format": "xyz_f32"|"pcd"|"json", "data": base64} or
-// {"points": [[x,y,z], ...]} or a bare array of points.
+// LiDAR from a JSON value: {"format": "xyz_f32"|"xyzi_f32"|"pcd"|"json", "data": base64},
+// {"points": [[x,y,z], ...]}, a bare array of points, or a ROS sensor_msgs/PointCloud2
+// message ({"format": "pointcloud2", "height", "width", "fields", "point_step", ...,
+// "data": base64}; without "format" when it has "fields" and "point_step").
 model::PointCloud lidar_from_json(const nlohmann::json& v, const std::string& name, const ServerConfig& c);
-// LiDAR from a multipart part (format from "lidar_format" part, else its content type, else sniffed).
+// LiDAR from a multipart part: the format from the "lidar_format" part (pointcloud2: the
+// part is that JSON message), else a PCD header, else the part's content type, else
+// sniffed. A JSON part holds points or a PointCloud2 message.
 model::PointCloud lidar_from_part(const FormPart& p, const std::string& format, const ServerConfig& c);
 
 // Runs fn, turning model/store errors into HttpErrors prefixed with the field name.

@@ -1,14 +1,17 @@
-// Fuzzes the LiDAR decoders of olivia_model (lidar_io.hpp): decode_pcd, decode_xyz_f32
-// and decode_lidar with every format. olivia::Error (a ModelError naming the field) is
-// the expected rejection of bad bytes; any other exception escapes and libFuzzer
-// reports it, as it does a crash or a sanitizer finding.
+// Fuzzes the LiDAR decoders of olivia_model (lidar_io.hpp): decode_pcd, decode_xyz_f32,
+// decode_xyzi_f32, decode_lidar with every format (kAuto: looks_like_pcd), and the ROS
+// PointCloud2 reader (pointcloud2_layout_from_json + decode_pointcloud2). olivia::Error
+// (a ModelError naming the field) is the expected rejection of bad bytes; any other
+// exception escapes and libFuzzer reports it, as it does a crash or a sanitizer finding.
 //
 // Input: byte 0 picks the options (drop_nonfinite, a small or the default point
-// limit), the rest is the payload.
+// limit), the rest is the payload. For PointCloud2 the payload is the message's layout
+// as one line of JSON, a newline, then its data bytes (the corpus' *.pc2 seeds).
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <nlohmann/json.hpp>
 #include <string_view>
 
 #include "olivia/model/error.hpp"
@@ -49,8 +52,25 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
 
   expect_decode_or_error([&] { return olivia::model::decode_pcd(bytes, o); }, o);
   expect_decode_or_error([&] { return olivia::model::decode_xyz_f32(bytes, o); }, o);
-  for (auto f : {LidarFormat::kAuto, LidarFormat::kPcd, LidarFormat::kXyzF32, LidarFormat::kJson}) {
+  expect_decode_or_error([&] { return olivia::model::decode_xyzi_f32(bytes, o); }, o);
+  for (auto f : {LidarFormat::kAuto, LidarFormat::kPcd, LidarFormat::kXyzF32, LidarFormat::kXyziF32,
+                 LidarFormat::kJson}) {
     expect_decode_or_error([&] { return olivia::model::decode_lidar(bytes, f, o); }, o);
+  }
+
+  // PointCloud2: a layout line (a short one: the daemon bounds a request's JSON before
+  // parsing, see json_parse.hpp) and the data after it.
+  const std::size_t nl = bytes.find('\n');
+  if (nl != std::string_view::npos && nl <= 8192) {
+    const auto layout = nlohmann::json::parse(bytes.substr(0, nl), nullptr, /*allow_exceptions=*/false);
+    if (!layout.is_discarded()) {
+      expect_decode_or_error(
+          [&] {
+            const auto l = olivia::model::pointcloud2_layout_from_json(layout, o);
+            return olivia::model::decode_pointcloud2(l, bytes.substr(nl + 1), o);
+          },
+          o);
+    }
   }
   return 0;
 }

@@ -13,9 +13,11 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -35,6 +37,58 @@ void put(const std::string& harness, const std::string& name, const std::string&
   std::ofstream(dir / name, std::ios::binary) << bytes;
 }
 
+
+// x, y, z, intensity float32 (little-endian, as on x86 and ARM robots).
+std::string xyzi(const m::PointCloud& c) {
+  std::string out;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const float v[4] = {c[i][0], c[i][1], c[i][2], 0.1f * static_cast<float>(i % 10)};
+    out.append(reinterpret_cast<const char*>(v), sizeof v);
+  }
+  return out;
+}
+
+// A sensor_msgs/PointCloud2 of `c` in `height` rows: its layout as one line of JSON and
+// its data bytes. x, y, z FLOAT32 or FLOAT64 in the given byte order, then a FLOAT32
+// intensity; point `nan_at` (if any) is NaN and the cloud then not dense.
+struct Pc2Seed {
+  std::string layout, data;
+};
+Pc2Seed pointcloud2(const m::PointCloud& c, std::uint32_t height, bool f64, bool big, long nan_at = -1) {
+  const std::uint32_t size = f64 ? 8 : 4, step = 3 * size + 4;
+  const auto width = static_cast<std::uint32_t>(c.size() / height);
+  const int type = f64 ? 8 : 7;
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "{\"height\": %u, \"width\": %u, \"fields\": [{\"name\": \"x\", \"offset\": 0, \"datatype\": %d, "
+                "\"count\": 1}, {\"name\": \"y\", \"offset\": %u, \"datatype\": %d, \"count\": 1}, {\"name\": \"z\", "
+                "\"offset\": %u, \"datatype\": %d, \"count\": 1}, {\"name\": \"intensity\", \"offset\": %u, "
+                "\"datatype\": 7, \"count\": 1}], \"is_bigendian\": %s, \"point_step\": %u, \"row_step\": %u, "
+                "\"is_dense\": %s",
+                height, width, type, size, type, 2 * size, type, 3 * size, big ? "true" : "false", step, step * width,
+                nan_at < 0 ? "true" : "false");
+  Pc2Seed s{buf, {}};
+  auto put = [&](const void* v, std::size_t n) {
+    char b[8];
+    std::memcpy(b, v, n);
+    if (big) std::reverse(b, b + n);  // the corpus writer runs on little-endian machines
+    s.data.append(b, n);
+  };
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const float f = static_cast<long>(i) == nan_at ? NAN : c[i][k];
+      if (f64) {
+        const double d = f;
+        put(&d, 8);
+      } else {
+        put(&f, 4);
+      }
+    }
+    const float intensity = 1.0f;
+    put(&intensity, 4);
+  }
+  return s;
+}
 
 m::PointCloud ring(int n) {
   m::PointCloud c;
@@ -84,6 +138,17 @@ int main(int argc, char** argv) {
       std::string(1, '\x01') +
           "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z intensity\nSIZE 8 8 8 4\nTYPE F F F F\nCOUNT 1 1 1 1\n"
           "WIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3 0.5\nnan 0 0 1\n");
+  // A sensor's pose in the robot frame: a quarter turn about z, then up 0.4 m.
+  put("lidar", "viewpoint.pcd",
+      f0 + "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+           "VIEWPOINT 0.2 0 0.4 0.70710678 0 0 0.70710678\nPOINTS 3\nDATA ascii\n1 0 0\n0 2 -0.1\n3 3 0.5\n");
+  put("lidar", "points.xyzi", f0 + xyzi(cloud));
+  // PointCloud2: the layout line, a newline, the data (lidar_fuzz.cpp).
+  for (const auto& [name, seed] :
+       {std::pair<const char*, Pc2Seed>{"pointcloud2-f32.pc2", pointcloud2(cloud, 1, false, false)},
+        {"pointcloud2-f64-be-organised.pc2", pointcloud2(cloud, 3, true, true, 5)}}) {
+    put("lidar", name, f0 + seed.layout + "}\n" + seed.data);
+  }
 
   // image: flag byte 0 (1 Mpx limit, 4096 px side, 32 px output, PIL bicubic).
   put("image", "rgb.png", f0 + encode(picture(20, 14, 3), ".png"));
@@ -121,12 +186,21 @@ int main(int argc, char** argv) {
   const std::string jpg = base64(encode(picture(16, 12, 3), ".jpg"));
   const std::string xyz = base64(m::encode_xyz_f32(ring(16)));
   const std::string pcd = base64(m::encode_pcd(ring(8), m::PcdEncoding::kBinary));
+  const std::string xyzi16 = base64(xyzi(ring(16)));
+  const auto pc2 = pointcloud2(ring(16), 2, false, false, 3);
   auto req = [&](const char* name, char route, const std::string& body) { put("request", name, std::string(1, route) + body); };
   req("plan_xyz.json", 0,
       R"({"image": ")" + png + R"(", "lidar": {"format": "xyz_f32", "data": ")" + xyz +
           R"("}, "goal": {"x": 4.0, "y": 0.5, "phi": 0.0}, "robot_id": "jackal-3", "store": false})");
   req("plan_pcd.json", 0,
       R"({"image": ")" + jpg + R"(", "lidar": {"format": "pcd", "data": ")" + pcd + R"("}, "goal": [1, 2]})");
+  req("plan_xyzi.json", 0,
+      R"({"image": ")" + png + R"(", "lidar": {"format": "xyzi_f32", "data": ")" + xyzi16 + R"("}, "goal": [2, 0]})");
+  // A ROS bridge's message as is: no "format", a header, the data in base64.
+  req("plan_pointcloud2.json", 0,
+      R"({"image": ")" + png + R"(", "lidar": )" + pc2.layout +
+          R"(, "header": {"frame_id": "base_link", "stamp": {"sec": 1, "nanosec": 0}}, "data": ")" + base64(pc2.data) +
+          R"("}, "goal": {"x": 3, "y": 0}})");
   req("plan_points.json", 0,
       R"({"image": "data:image/png;base64,)" + png + R"(", "lidar": {"points": [[1, 0, 0.2], [0, 1, 0.2]]}, "goal": {"x": -3, "y": 1}})");
   req("retrieve.json", 1, R"({"image": ")" + png + R"(", "k": 3})");
