@@ -653,12 +653,14 @@ def exercise(c, spec_text):
     if finished:
         c.call("POST", f"/v1/jobs/{job['id']}/cancel", 409, token=op)
     c.call("POST", "/v1/jobs/999999/cancel", 404, token=op)
-    # A cancel that lands: an llu_update queued behind a rebuild (or, if it already
-    # started, a cancel requested). It fails fast on its own (no batch), so try again
-    # when it finished before the cancel arrived.
-    for _ in range(5):
+    # A cancel that lands: an llu_update queued behind a rebuild and a teacher run (or,
+    # if it already started, a cancel requested). Both are quick now (the bank's seed
+    # rows come from the version's cache) and the update fails fast on its own (no
+    # batch), so try again when it finished before the cancel arrived.
+    for _ in range(20):
         c.wait_jobs_idle()
         c.call("POST", "/v1/jobs", 201, {"kind": "rebuild_bank"}, token=op)
+        c.call("POST", "/v1/teacher:run", {202, 409}, {"image_ids": []}, token=op)
         _, llu, _ = c.call("POST", "/v1/jobs", 201, {"kind": "llu_update", "params": {"image_ids": []}}, token=op)
         status, _, _ = c.call("POST", f"/v1/jobs/{llu['id']}/cancel", {200, 202, 409}, token=op)
         if status in (200, 202):

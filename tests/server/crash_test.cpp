@@ -247,7 +247,22 @@ void expect_versions_complete(const Daemon& d, const fs::path& data, const std::
   }
   auto [status, plan] = post_json(d, "/v1/plan", olivia::test::plan_body(4242, false).dump());
   EXPECT_EQ(status, 200) << plan.dump();
-  EXPECT_EQ(plan.value("model_version", ""), serving);
+  const auto served_by = plan.value("model_version", "");
+  if (served_by != serving) {
+    // A job the restart re-queued may have activated its version since the listing:
+    // then the plan comes from the version served now, registered and complete.
+    const auto now = get_json(d, "/v1/models");
+    EXPECT_EQ(served_by, now.value("serving", "")) << "the plan came from neither " << serving
+                                                   << " nor the version served now";
+    std::error_code ec;
+    store::Connection c(db_file(data), true);
+    auto st = c.prepare("SELECT dir FROM models WHERE version = ?");
+    st.bind(1, served_by);
+    ASSERT_TRUE(st.step()) << served_by << " is not registered";
+    fs::path p = st.col_text(0);
+    if (!p.is_absolute()) p = data / p;
+    EXPECT_TRUE(fs::is_regular_file(p / "model.safetensors", ec)) << served_by;
+  }
 }
 
 // The checks of every trial: the files as the kill left them, then the restarted daemon.
