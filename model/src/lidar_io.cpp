@@ -479,15 +479,21 @@ PointCloud decode_pcd(std::string_view bytes, const LidarDecodeOptions& options)
   return out;
 }
 
+// A raw layout of n points: refused past the limit unless non-finite points may still be
+// dropped (check_points then applies the limit to what is left).
+static void check_raw_point_count(std::size_t n, const LidarDecodeOptions& options) {
+  if (n > options.max_points && !options.drop_nonfinite)
+    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(n) +
+                                   " points, more than the limit of " +
+                                   std::to_string(options.max_points));
+}
+
 PointCloud decode_xyz_f32(std::string_view bytes, const LidarDecodeOptions& options) {
   if (bytes.size() % 12 != 0)
     fail(ErrorKind::kInvalidArgument, options.field + ": expected float32 xyz triples, got " +
                                           std::to_string(bytes.size()) + " bytes");
   const std::size_t n = bytes.size() / 12;
-  if (n > options.max_points && !options.drop_nonfinite)
-    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(n) +
-                                   " points, more than the limit of " +
-                                   std::to_string(options.max_points));
+  check_raw_point_count(n, options);
   PointCloud out(n);
   static_assert(sizeof(Point3f) == 12, "PointCloud is packed float32 xyz triples");
   if constexpr (std::endian::native == std::endian::little) {
@@ -505,10 +511,7 @@ PointCloud decode_xyzi_f32(std::string_view bytes, const LidarDecodeOptions& opt
     fail(ErrorKind::kInvalidArgument, options.field + ": expected float32 x, y, z, intensity quadruples (16 bytes a "
                                                       "point), got " + std::to_string(bytes.size()) + " bytes");
   const std::size_t n = bytes.size() / 16;
-  if (n > options.max_points && !options.drop_nonfinite)
-    fail(ErrorKind::kTooLarge, options.field + ": " + std::to_string(n) +
-                                   " points, more than the limit of " +
-                                   std::to_string(options.max_points));
+  check_raw_point_count(n, options);
   // The intensity (the fourth float) is skipped: nothing downstream uses it.
   PointCloud out(n);
   for (std::size_t i = 0; i < n; ++i) {
