@@ -1,21 +1,20 @@
 # olivia_client: the C++ client library; the `olivia` CLI (local tools and remote commands).
 olivia_library(olivia_client)
-target_link_libraries(olivia_client PUBLIC nlohmann_json::nlohmann_json olivia_version PRIVATE httplib::httplib)
-# Only the header-only error base (olivia/model/error.hpp) is used: no link to olivia_model.
-target_include_directories(olivia_client PUBLIC ${CMAKE_SOURCE_DIR}/model/include)
+# olivia_base (model/base: the error base, base64) and nothing of olivia_model, so the
+# library pulls in no PCL, OpenCV or Eigen.
+target_link_libraries(olivia_client PUBLIC olivia_base nlohmann_json::nlohmann_json olivia_version
+                                    PRIVATE httplib::httplib)
 
 # The CLI parses its command line with CLI11 (Debian 12: libcli11-dev 2.1, header-only)
-# and hashes data sets with OpenSSL's libcrypto (the daemon's; cpp-httplib needs it too).
+# and hashes data sets with olivia_base's SHA-256 (libcrypto).
 find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp)
 if(NOT CLI11_INCLUDE_DIR)
   message(FATAL_ERROR "CLI11 not found (CLI/CLI.hpp): install libcli11-dev (scripts/bootstrap)")
 endif()
-find_package(OpenSSL REQUIRED)
-
 file(GLOB _cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(olivia ${_cli_srcs})
 target_include_directories(olivia PRIVATE ${CLI11_INCLUDE_DIR})
-target_link_libraries(olivia PRIVATE olivia_client olivia_model olivia_sim OpenSSL::Crypto)
+target_link_libraries(olivia PRIVATE olivia_client olivia_model olivia_sim)
 # Every command file includes CLI/CLI.hpp: compile it once.
 target_precompile_headers(olivia PRIVATE <CLI/CLI.hpp>)
 olivia_target_defaults(olivia)

@@ -11,10 +11,10 @@
 #include <sstream>
 #include <thread>
 
+#include "olivia/base/sha256.hpp"
 #include "olivia/model/error.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
-#include "sha256.hpp"
 
 namespace olivia::cli {
 

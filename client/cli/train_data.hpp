@@ -37,7 +37,7 @@ struct TrainData {
 TrainData load_train_data(const std::filesystem::path& dir, int image_size,
                           const model::TpnConfig& tpn, int threads, std::size_t max_samples = 0);
 
-// "sha256:<hex>" of the file's bytes (sha256.hpp).
+// "sha256:<hex>" of the file's bytes (olivia/base/sha256.hpp).
 std::string file_sha256(const std::filesystem::path& p);
 
 // Progress bar on stderr: "\r<label> [#####.....] 12/40 loss 0.1234 ETA 01:23".

@@ -3,9 +3,9 @@
 
 #include <cctype>
 #include <cstring>
-#include <fstream>
-#include <sstream>
 
+#include "olivia/base/base64.hpp"
+#include "olivia/base/file_io.hpp"
 #include "olivia/client/errors.hpp"
 
 namespace olivia::client {
@@ -50,60 +50,17 @@ void need_object(const json& j, const char* what) {
 
 // ---- encoders -------------------------------------------------------------------
 
-std::string base64_encode(const std::string& in) {
-  static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((in.size() + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 2 < in.size(); i += 3) {
-    unsigned v = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8) |
-                 static_cast<unsigned char>(in[i + 2]);
-    out += tbl[v >> 18];
-    out += tbl[(v >> 12) & 63];
-    out += tbl[(v >> 6) & 63];
-    out += tbl[v & 63];
-  }
-  if (i < in.size()) {
-    unsigned v = static_cast<unsigned char>(in[i]) << 16;
-    if (i + 1 < in.size()) v |= static_cast<unsigned char>(in[i + 1]) << 8;
-    out += tbl[v >> 18];
-    out += tbl[(v >> 12) & 63];
-    out += i + 1 < in.size() ? tbl[(v >> 6) & 63] : '=';
-    out += '=';
-  }
-  return out;
-}
+std::string base64_encode(const std::string& in) { return olivia::base64_encode(in); }
 
 std::string base64_decode(const std::string& in) {
-  auto val = [](char c) -> int {
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+' || c == '-') return 62;
-    if (c == '/' || c == '_') return 63;
-    return -1;
-  };
-  std::string out;
-  unsigned acc = 0;
-  int bits = 0;
-  std::size_t pad = 0;
-  for (char c : in) {
-    if (c == '\n' || c == '\r' || c == ' ') continue;
-    if (c == '=') {
-      ++pad;
-      continue;
-    }
-    int v = val(c);
-    if (v < 0 || pad > 0) throw InvalidRequestError(400, "invalid_request", "base64: invalid character");
-    acc = (acc << 6) | static_cast<unsigned>(v);
-    bits += 6;
-    if (bits >= 8) {
-      bits -= 8;
-      out += static_cast<char>((acc >> bits) & 0xff);
-    }
+  std::size_t at = 0;
+  auto bytes = olivia::base64_decode(in, &at);
+  if (!bytes) {
+    throw InvalidRequestError(400, "invalid_request",
+                              at == in.size() ? std::string("base64: truncated or too much padding")
+                                              : "base64: invalid character at offset " + std::to_string(at));
   }
-  if (pad > 2) throw InvalidRequestError(400, "invalid_request", "base64: too much padding");
-  return out;
+  return std::move(*bytes);
 }
 
 std::string url_encode(const std::string& s) {
@@ -135,13 +92,7 @@ std::string ListOptions::query() const {
   return q;
 }
 
-std::string read_file_bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(ErrorKind::kIo, path + ": cannot read");
-  std::ostringstream os;
-  os << in.rdbuf();
-  return os.str();
-}
+std::string read_file_bytes(const std::string& path) { return olivia::read_file(path); }
 
 // ---- requests -------------------------------------------------------------------
 

@@ -1,13 +1,13 @@
 #include "inputs.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 
-#include "olivia/server/auth.hpp"
+#include "olivia/base/base64.hpp"
+#include "olivia/base/sha256.hpp"
 #include "olivia/server/json_parse.hpp"
 
 namespace olivia::server {
@@ -93,92 +93,24 @@ bool bool_field(const nlohmann::json& obj, const char* key, const std::string& n
   return v->get<bool>();
 }
 
-namespace {
-// Each byte's base64 value: 0..63 for the standard and the URL-safe alphabets,
-// kB64Space for the whitespace a line-wrapped encoder leaves, kB64Pad for '=',
-// kB64Bad for anything else.
-constexpr std::uint8_t kB64Space = 64, kB64Pad = 65, kB64Bad = 255;
-constexpr std::array<std::uint8_t, 256> make_b64_table() {
-  std::array<std::uint8_t, 256> t{};
-  for (auto& v : t) v = kB64Bad;
-  for (int c = 'A'; c <= 'Z'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - 'A');
-  for (int c = 'a'; c <= 'z'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - 'a' + 26);
-  for (int c = '0'; c <= '9'; ++c) t[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(c - '0' + 52);
-  t['+'] = t['-'] = 62;
-  t['/'] = t['_'] = 63;
-  t['\n'] = t['\r'] = t[' '] = t['\t'] = kB64Space;
-  t['='] = kB64Pad;
-  return t;
-}
-constexpr auto kB64 = make_b64_table();
-}  // namespace
-
-// Plan bodies carry ~100 KB of base64: whole quads of alphabet characters take a
-// branch-light fast path; padding, whitespace and errors go through the general loop.
+// The bytes of a base64 field (olivia_base's decoder), after a data URL prefix
+// ("data:image/png;base64,") if there is one; a 400 naming the field otherwise.
 std::string base64_decode(const std::string& in, const std::string& name) {
-  std::size_t start = 0;
-  // Tolerate a data URL prefix ("data:image/png;base64,").
-  if (in.rfind("data:", 0) == 0) {
-    auto comma = in.find(',');
-    if (comma == std::string::npos) bad_request(name + ": a data URL without ','");
-    start = comma + 1;
+  std::string_view text = in;
+  if (text.starts_with("data:")) {
+    const auto comma = text.find(',');
+    if (comma == std::string_view::npos) bad_request(name + ": a data URL without ','");
+    text.remove_prefix(comma + 1);
   }
-  const auto* s = reinterpret_cast<const unsigned char*>(in.data());
-  const std::size_t n = in.size();
-  std::string out((n - start) / 4 * 3 + 3, '\0');
-  auto* o = reinterpret_cast<unsigned char*>(out.data());
-  std::size_t w = 0, i = start;
-  while (i + 4 <= n) {
-    const std::uint32_t a = kB64[s[i]], b = kB64[s[i + 1]], c = kB64[s[i + 2]], d = kB64[s[i + 3]];
-    if ((a | b | c | d) >= 64) break;
-    const std::uint32_t v = (a << 18) | (b << 12) | (c << 6) | d;
-    o[w] = static_cast<unsigned char>(v >> 16);
-    o[w + 1] = static_cast<unsigned char>(v >> 8);
-    o[w + 2] = static_cast<unsigned char>(v);
-    w += 3;
-    i += 4;
+  std::size_t at = 0;
+  auto bytes = olivia::base64_decode(text, &at);
+  if (!bytes) {
+    bad_request(name + ": not valid base64 (" +
+                (at == text.size() ? std::string("truncated")
+                                   : "bad character at offset " + std::to_string(at + (in.size() - text.size()))) +
+                ")");
   }
-  std::uint32_t acc = 0;
-  int bits = 0;
-  std::size_t pad = 0;
-  for (; i < n; ++i) {
-    const std::uint8_t v = kB64[s[i]];
-    if (v == kB64Pad) {
-      ++pad;
-      continue;
-    }
-    if (v == kB64Space) continue;
-    if (v == kB64Bad || pad > 0) bad_request(name + ": not valid base64 (bad character at offset " + std::to_string(i) + ")");
-    acc = (acc << 6) | v;
-    bits += 6;
-    if (bits >= 8) {
-      bits -= 8;
-      o[w++] = static_cast<unsigned char>((acc >> bits) & 0xff);
-    }
-  }
-  if (bits >= 6 || pad > 2) bad_request(name + ": not valid base64 (truncated)");
-  out.resize(w);
-  return out;
-}
-
-std::string base64_encode(const std::string& in) {
-  static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((in.size() + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 2 < in.size(); i += 3) {
-    const std::uint32_t n = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8) |
-                            static_cast<unsigned char>(in[i + 2]);
-    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], tbl[(n >> 6) & 63], tbl[n & 63]};
-  }
-  if (i + 1 == in.size()) {
-    const std::uint32_t n = static_cast<unsigned char>(in[i]) << 16;
-    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], '=', '='};
-  } else if (i + 2 == in.size()) {
-    const std::uint32_t n = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8);
-    out += {tbl[(n >> 18) & 63], tbl[(n >> 12) & 63], tbl[(n >> 6) & 63], '='};
-  }
-  return out;
+  return std::move(*bytes);
 }
 
 namespace {
@@ -234,7 +166,7 @@ ImageUpload decode_image_upload(std::string bytes, const std::string& name, cons
   u.width = static_cast<int>(decoded.original.width);
   u.height = static_cast<int>(decoded.original.height);
   u.mime = decoded.original.format == model::ImageFormat::kPng ? "image/png" : "image/jpeg";
-  u.sha256 = sha256_hex(bytes);
+  u.sha256 = olivia::sha256_hex(bytes);
   u.bytes = std::move(bytes);
   return u;
 }

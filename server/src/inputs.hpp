@@ -8,11 +8,12 @@
 #include <string>
 #include <string_view>
 
+#include "olivia/base/base64.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/model/preprocess.hpp"
 #include "olivia/server/config.hpp"
 #include "olivia/server/http_types.hpp"
-#include "olivia/store/records.hpp"
+#include "olivia/store/database.hpp"
 
 namespace olivia::server {
 
@@ -34,8 +35,10 @@ std::int64_t int_field(const nlohmann::json& obj, const char* key, const std::st
                        std::int64_t lo, std::int64_t hi, std::int64_t fallback = 0);
 bool bool_field(const nlohmann::json& obj, const char* key, const std::string& name, bool fallback);
 
+// The bytes of a base64 string field (a data URL prefix allowed); 400 "<name>: not valid
+// base64 (...)". Encoding is olivia_base's base64_encode.
 std::string base64_decode(const std::string& in, const std::string& name);
-std::string base64_encode(const std::string& in);
+using olivia::base64_encode;
 
 store::Page page_from(const Request& req, int max_limit);
 std::int64_t id_param(const Request& req, const char* name = "id");

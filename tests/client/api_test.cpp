@@ -572,7 +572,7 @@ TEST(ApiLive, ModelsListActivateRollbackAndNotFound) {
 
   // A second version registered by hand (as `olivia train` output would be).
   olivia::test::write_lite_model(d.data_dir() / "models" / "v0002", 99);
-  d.srv.app().db().write([](olivia::store::Connection& c) {
+  d.srv.app().db().write([](olivia::store::Writer& c) {
     olivia::store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "hand"}}, false, ""});
   });
   models = d.api.list_models();

@@ -1,12 +1,9 @@
-// The olivia executable: help, exit codes, usage errors, bash completion; and the
-// SHA-256 that `olivia train` records for its data sets (client/cli/sha256.cpp, compiled
-// into this test by extra.cmake).
+// The olivia executable: help, exit codes, usage errors, bash completion. (The SHA-256
+// that `olivia train` records for its data sets is olivia_base's: tests/model/base_test.cpp.)
 #include <gtest/gtest.h>
 
-#include "olivia/model/error.hpp"
 #include "olivia/version.hpp"
 #include "process.hpp"
-#include "sha256.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -108,18 +105,6 @@ TEST(Cli, BashCompletionComesFromTheCommandTree) {
   EXPECT_EQ(rc3, 0);
   EXPECT_EQ(global, "--token-file\n");
   EXPECT_EQ(shell("\"$OLIVIA\" completion zsh 2>&1").first, 2);
-}
-
-TEST(CliSha256, KnownDigests) {
-  using olivia::cli::sha256_hex;
-  EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  // A file read in several blocks: a million 'a' (the FIPS 180-2 long message).
-  olivia::test::TempDir dir("olivia-sha");
-  olivia::test::write_file(dir / "a.txt", std::string(1000000, 'a'));
-  EXPECT_EQ(olivia::cli::file_sha256_hex(dir / "a.txt"),
-            "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
-  EXPECT_THROW(olivia::cli::file_sha256_hex(dir / "missing"), olivia::Error);
 }
 
 }  // namespace

@@ -1,11 +1,6 @@
 # Extra client tests. Included by tests/CMakeLists.txt inside olivia_test_suite(client ...).
-# client.cli checks the CLI's SHA-256 (client/cli/sha256.cpp: the data set hashes that
-# `olivia train` writes into a model card) directly: the file is compiled in, with the
-# libcrypto it uses.
-find_package(OpenSSL REQUIRED)
-target_sources(client_cli_test PRIVATE ${CMAKE_SOURCE_DIR}/client/cli/sha256.cpp)
-target_include_directories(client_cli_test PRIVATE ${CMAKE_SOURCE_DIR}/client/cli)
-target_link_libraries(client_cli_test PRIVATE OpenSSL::Crypto)
+# (The SHA-256 that `olivia train` writes into a model card is olivia_base's, tested in
+# tests/model/base_test.cpp.)
 
 # client.python: the Python client (client/python) installed with pip into a temp
 # directory, then run against the real oliviad with the committed model, and its retry

@@ -18,7 +18,7 @@
 #include <string_view>
 #include <vector>
 
-#include "olivia/model/error.hpp"
+#include "olivia/base/error.hpp"
 
 namespace olivia::client {
 

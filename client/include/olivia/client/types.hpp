@@ -208,11 +208,13 @@ struct ListOptions {
   std::string query() const;  // "?limit=..&status=.." (URL-encoded), "" when empty
 };
 
-// Base64 (RFC 4648, with padding), used for binary inputs in JSON bodies.
+// Base64 (RFC 4648, with padding), used for binary inputs in JSON bodies: olivia_base's
+// (olivia/base/base64.hpp, the daemon's decoder too); decoding throws InvalidRequestError
+// on bad input.
 std::string base64_encode(const std::string& bytes);
-std::string base64_decode(const std::string& text);  // throws InvalidRequestError on bad input
+std::string base64_decode(const std::string& text);
 
 std::string url_encode(const std::string& s);
-std::string read_file_bytes(const std::string& path);  // throws olivia::Error(kIo)
+std::string read_file_bytes(const std::string& path);  // throws olivia::IoError (kind kIo, the errno)
 
 }  // namespace olivia::client

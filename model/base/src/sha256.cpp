@@ -1,14 +1,17 @@
-#include "sha256.hpp"
+#include "olivia/base/sha256.hpp"
 
+#include <fcntl.h>
 #include <openssl/evp.h>
+#include <unistd.h>
 
 #include <array>
-#include <fstream>
+#include <cerrno>
+#include <cstring>
 #include <memory>
 
-#include "olivia/model/error.hpp"
+#include "olivia/base/error.hpp"
 
-namespace olivia::cli {
+namespace olivia {
 namespace {
 
 struct Digest {
@@ -18,12 +21,14 @@ struct Digest {
       throw Error(ErrorKind::kInternal, "sha256: cannot initialise the digest");
   }
   void update(const void* data, std::size_t n) {
-    if (EVP_DigestUpdate(ctx.get(), data, n) != 1) throw Error(ErrorKind::kInternal, "sha256: update failed");
+    if (EVP_DigestUpdate(ctx.get(), data, n) != 1)
+      throw Error(ErrorKind::kInternal, "sha256: update failed");
   }
   std::string hex() {
     unsigned char md[EVP_MAX_MD_SIZE];
     unsigned int len = 0;
-    if (EVP_DigestFinal_ex(ctx.get(), md, &len) != 1) throw Error(ErrorKind::kInternal, "sha256: final failed");
+    if (EVP_DigestFinal_ex(ctx.get(), md, &len) != 1)
+      throw Error(ErrorKind::kInternal, "sha256: final failed");
     static const char* const kHex = "0123456789abcdef";
     std::string out;
     out.reserve(2 * len);
@@ -44,16 +49,28 @@ std::string sha256_hex(std::string_view bytes) {
 }
 
 std::string file_sha256_hex(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(ErrorKind::kIo, path.string() + ": cannot be read");
   Digest d;
-  std::array<char, 1 << 16> buf;
-  while (in) {
-    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    if (in.gcount() > 0) d.update(buf.data(), static_cast<std::size_t>(in.gcount()));
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    const int err = errno;
+    throw IoError("cannot open " + path.string() + ": " + std::strerror(err), err);
   }
-  if (in.bad()) throw Error(ErrorKind::kIo, path.string() + ": read failed");
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  std::array<char, 1 << 16> buf;
+  for (;;) {
+    const ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      throw IoError("cannot read " + path.string() + ": " + std::strerror(err), err);
+    }
+    if (n == 0) break;
+    d.update(buf.data(), static_cast<std::size_t>(n));
+  }
   return d.hex();
 }
 
-}  // namespace olivia::cli
+}  // namespace olivia
