@@ -3,7 +3,9 @@
 # A folder may add its own targets (Python parity scripts, fuzz smoke runs) in
 # tests/<folder>/extra.cmake.
 add_library(olivia_test_support STATIC support/test_support.cpp support/process.cpp)
-target_include_directories(olivia_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+# store/src: tests may read a database file with raw SQL (store/src/sql.hpp), as an
+# outside observer would; the server and the client may not (SQL is private to store/).
+target_include_directories(olivia_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support ${CMAKE_SOURCE_DIR}/store/src)
 target_link_libraries(olivia_test_support PUBLIC GTest::gtest Threads::Threads)
 target_compile_definitions(olivia_test_support PUBLIC OLIVIA_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                                       OLIVIA_BINARY_DIR="${CMAKE_BINARY_DIR}")

@@ -1,9 +1,6 @@
 // The inference pipeline (paper Fig. 1): SCIE -> D_T retrieval -> TPN -> TSM -> NC.
 #include "olivia/model/pipeline.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -12,6 +9,7 @@
 #include <sstream>
 #include <string_view>
 
+#include "olivia/base/file_io.hpp"
 #include "olivia/model/bpe_trainer.hpp"
 #include "olivia/model/error.hpp"
 #include "olivia/model/safetensors.hpp"
@@ -76,13 +74,6 @@ class Fingerprint {
   std::uint64_t h_ = 14695981039346656037ull;
 };
 
-std::string read_bytes(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream o;
-  o << in.rdbuf();
-  return o.str();
-}
-
 std::string bank_fingerprint(const Pipeline& p, const std::string& merges, const std::vector<std::string>& captions) {
   Fingerprint f;
   auto* clip = const_cast<ClipModel*>(&p.clip());  // parameters() hands out non-const pointers; only read here
@@ -114,7 +105,7 @@ TextBank load_or_build_bank(const Pipeline& p, const std::filesystem::path& dir,
       const auto it = f.metadata().find(kBankFingerprint);
       const int d = p.clip().config().embed_dim;
       if (it != f.metadata().end() && f.contains("embeddings") &&
-          it->second == bank_fingerprint(p, read_bytes(dir / "merges.txt"), captions)) {
+          it->second == bank_fingerprint(p, read_file(dir / "merges.txt"), captions)) {
         Param e(std::vector<int64_t>{static_cast<int64_t>(captions.size()), d});
         f.read_into("embeddings", e);
         TextBank b(d);
@@ -124,32 +115,11 @@ TextBank load_or_build_bank(const Pipeline& p, const std::filesystem::path& dir,
       }
     } catch (const ModelError&) {
       // a stale or damaged cache is only a cache: embed below
+    } catch (const IoError&) {
+      // an unreadable cache or merges.txt: embed below too
     }
   }
   return p.build_bank(captions);
-}
-
-void write_file_synced(const std::filesystem::path& p, const std::string& bytes) {
-  const int fd = ::open(p.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw ModelError(ErrorKind::kIo, p.string() + ": cannot be created");
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (w <= 0) {
-      ::close(fd);
-      throw ModelError(ErrorKind::kIo, p.string() + ": write failed");
-    }
-    done += static_cast<std::size_t>(w);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) throw ModelError(ErrorKind::kIo, p.string() + ": fsync failed");
-}
-
-void fsync_dir(const std::filesystem::path& p) {
-  const int fd = ::open(p.c_str(), O_RDONLY | O_DIRECTORY);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
-  }
 }
 
 }  // namespace
@@ -419,7 +389,31 @@ void write_bank_cache(const std::filesystem::path& dir) {
   e.value = bank.embeddings();
   write_safetensors(dir / kBankCache, {{"embeddings", &e}},
                     {{"format", "pt"},
-                     {kBankFingerprint, bank_fingerprint(*p, read_bytes(dir / "merges.txt"), bank.captions())}});
+                     {kBankFingerprint, bank_fingerprint(*p, read_file(dir / "merges.txt"), bank.captions())}});
+}
+
+void write_child_version(const std::filesystem::path& parent, const std::filesystem::path& tmp,
+                         const ParamList& replaced, const nlohmann::json& card) {
+  std::filesystem::create_directories(tmp);
+  for (const auto& e : std::filesystem::directory_iterator(parent)) {
+    const auto name = e.path().filename().string();
+    if (!e.is_regular_file() || name == "model.safetensors" || name == "card.json" || name == kBankCache) continue;
+    write_file_synced(tmp / name, read_file(e.path()));
+  }
+  ParamList ps = replaced;
+  const auto parent_file = SafetensorsFile::load(parent / "model.safetensors");
+  std::vector<std::unique_ptr<Param>> kept;
+  for (const auto& name : parent_file.names()) {
+    if (find_param(ps, name)) continue;
+    auto p = std::make_unique<Param>();
+    parent_file.read_into(name, *p);
+    ps.push_back({name, p.get()});
+    kept.push_back(std::move(p));
+  }
+  write_file_synced(tmp / "model.safetensors", serialize_safetensors(ps, {{"format", "pt"}}));
+  write_file_synced(tmp / "card.json", card.dump(2) + "\n");
+  if (std::filesystem::exists(tmp / "bank.jsonl")) write_bank_cache(tmp);
+  fsync_directory(tmp);
 }
 
 void write_model_version(const std::filesystem::path& dir, const ModelVersionFiles& f) {
@@ -441,9 +435,9 @@ void write_model_version(const std::filesystem::path& dir, const ModelVersionFil
   for (const auto& c : f.bank_captions) bank += nlohmann::json{{"caption", c}}.dump() + "\n";
   write_file_synced(tmp / "bank.jsonl", bank);
   if (!f.bank_captions.empty()) write_bank_cache(tmp);
-  fsync_dir(tmp);
+  fsync_directory(tmp);
   std::filesystem::rename(tmp, dir);
-  fsync_dir(dir.parent_path().empty() ? std::filesystem::path(".") : dir.parent_path());
+  fsync_directory(dir.parent_path());
 }
 
 }  // namespace olivia::model

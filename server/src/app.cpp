@@ -89,14 +89,6 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
     teacher_job_ = std::make_unique<TeacherJob>(*teacher_, *db_, *blobs_,
                                                 [this](std::int64_t id) { caption_changed(id); });
   }
-  // Registered with or without a teacher: a teacher_run job queued by an earlier run
-  // that had one fails with a reason instead of an unknown kind.
-  jobs_->add_handler("teacher_run", [this](JobContext& ctx) {
-    if (!teacher_job_) {
-      throw Error(ErrorKind::kConflict, "no teacher is configured (--teacher-url): this daemon cannot run teacher_run jobs");
-    }
-    return teacher_job_->run(ctx);
-  });
   forget_unfinished_idempotent_requests(*db_);
   metrics_.add_gauge("olivia_plan_queue_requests",
                      "Requests (plan, retrieve, embed) computing in a plan slot or waiting for one.", [this] {
@@ -108,9 +100,11 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
   metrics_.add_gauge("olivia_llu_buffer_images", "LLU buffer: images by status and frames waiting to be stored.", [this] {
     std::vector<std::pair<std::string, double>> v;
     try {
-      db_->read([&](store::Connection& c) {
-        for (const char* st : {"buffered", "captioned", "trained", "rejected"}) {
-          v.emplace_back(std::string("status=\"") + st + "\"", static_cast<double>(store::count_images(c, st)));
+      db_->read([&](store::Reader& c) {
+        for (const auto st : {store::ImageStatus::kBuffered, store::ImageStatus::kCaptioned,
+                              store::ImageStatus::kTrained, store::ImageStatus::kRejected}) {
+          v.emplace_back(std::string("status=\"") + store::to_string(st) + "\"",
+                         static_cast<double>(store::count_images(c, st)));
         }
       });
     } catch (const std::exception&) {
@@ -137,10 +131,9 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
   metrics_.add_gauge("olivia_jobs", "Jobs by state.", [this] {
     std::vector<std::pair<std::string, double>> v;
     try {
-      db_->read([&](store::Connection& c) {
-        auto st = c.prepare("SELECT state, COUNT(*) FROM jobs GROUP BY state");
-        while (st.step()) v.emplace_back("state=\"" + st.col_text(0) + "\"", static_cast<double>(st.col_int(1)));
-      });
+      for (const auto& [state, n] : db_->read([](store::Reader& r) { return store::count_jobs_by_state(r); })) {
+        v.emplace_back(std::string("state=\"") + store::to_string(state) + "\"", static_cast<double>(n));
+      }
     } catch (const std::exception&) {
     }
     return v;
@@ -175,6 +168,20 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
   register_service_routes();
   register_feature_routes();
   register_job_handlers();
+}
+
+void App::register_job_handlers() {
+  jobs_->add_handler("rebuild_bank", [this](JobContext& ctx) { return run_rebuild_bank(ctx); });
+  jobs_->add_handler("llu_update", [this](JobContext& ctx) { return run_llu_update(ctx); });
+  jobs_->add_handler("train", [this](JobContext& ctx) { return run_train(ctx); });
+  // Registered with or without a teacher: a teacher_run job queued by an earlier run
+  // that had one fails with a reason instead of an unknown kind.
+  jobs_->add_handler("teacher_run", [this](JobContext& ctx) {
+    if (!teacher_job_) {
+      throw Error(ErrorKind::kConflict, "no teacher is configured (--teacher-url): this daemon cannot run teacher_run jobs");
+    }
+    return teacher_job_->run(ctx);
+  });
 }
 
 App::~App() {
@@ -241,15 +248,11 @@ fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {
     version = fs::path(config_.model_dir).filename().string();
     return config_.model_dir;
   }
-  auto active = db_->read([](store::Connection& c) -> std::optional<std::pair<std::string, std::string>> {
-    auto st = c.prepare("SELECT version, dir FROM models WHERE active = 1");
-    if (!st.step()) return std::nullopt;
-    return std::make_pair(st.col_text(0), st.col_text(1));
-  });
+  const auto active = db_->read([](store::Reader& r) { return store::active_model(r); });
   if (active) {
     from_store = true;
-    version = active->first;
-    fs::path dir = active->second;
+    version = active->version;
+    fs::path dir = active->dir;
     return dir.is_absolute() ? dir : fs::path(config_.data_dir) / dir;
   }
   version = "default";
@@ -259,7 +262,7 @@ fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {
 std::shared_ptr<const ServingModel> App::load_fallback(const std::string& failed, const std::string& reason) {
   // The active version's ancestors first (what it was fine-tuned from), then every
   // other stored version, newest first.
-  auto candidates = db_->read([&](store::Connection& c) {
+  auto candidates = db_->read([&](store::Reader& c) {
     std::vector<store::ModelRecord> out;
     std::set<std::string> seen{failed};
     auto rec = store::get_model(c, failed);
@@ -280,7 +283,7 @@ std::shared_ptr<const ServingModel> App::load_fallback(const std::string& failed
     if (!dir.is_absolute()) dir = fs::path(config_.data_dir) / dir;
     try {
       auto m = load_serving_model(fs::absolute(dir), rec.version);
-      db_->write([&](store::Connection& c) {
+      db_->write([&](store::Writer& c) {
         store::set_active_model(c, rec.version);
         store::audit(c, "startup", "model.activate", "model:" + rec.version,
                      {{"fallback_from", failed}, {"reason", reason.substr(0, 500)}});
@@ -315,7 +318,7 @@ void App::start_model_load() {
       if (!from_store) {
         // Register the version (the bundled default or --model) so that fine-tunes have
         // a parent and a rollback target.
-        db_->write([&](store::Connection& c) {
+        db_->write([&](store::Writer& c) {
           if (!store::get_model(c, version)) {
             store::ModelRecord rec;
             rec.version = version;

@@ -35,7 +35,7 @@ std::vector<float> row_vector(const Mat& m, Eigen::Index r) {
 
 std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebuild) {
   if (!rebuild) {
-    auto rows = db_->read([&](store::Connection& c) { return store::load_bank(c, m.version); });
+    auto rows = db_->read([&](store::Reader& c) { return store::load_bank(c, m.version); });
     if (!rows.empty()) {
       if (auto idx = index_from(m.version, rows, m.embed_dim())) return idx;
       log_warn("stored text bank does not match the model's width; rebuilding", {{"version", m.version}});
@@ -43,19 +43,12 @@ std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebui
   }
   // Seeds: those already chosen for an earlier bank (so D_T keeps its subset across
   // versions), else a randomised subset of --bank-seed or the version's bank.jsonl.
-  std::vector<std::string> seeds = db_->read([&](store::Connection& c) {
-    std::vector<std::string> out;
-    auto st = c.prepare(
-        "SELECT text FROM bank_entries WHERE caption_id IS NULL AND model_version = "
-        "(SELECT model_version FROM bank_entries WHERE caption_id IS NULL ORDER BY id DESC LIMIT 1) ORDER BY id");
-    while (st.step()) out.push_back(st.col_text(0));
-    return out;
-  });
+  std::vector<std::string> seeds = db_->read([](store::Reader& r) { return store::latest_bank_seeds(r); });
   if (seeds.empty()) {
     std::vector<std::string> all = !config_.bank_seed.empty() ? read_seed_captions(config_.bank_seed) : m.seed_captions;
     seeds = random_subset(std::move(all), static_cast<std::size_t>(config_.bank_size), 20240917);
   }
-  auto accepted = db_->read([](store::Connection& c) { return store::accepted_captions(c); });
+  auto accepted = db_->read([](store::Reader& c) { return store::accepted_captions(c); });
   std::vector<std::string> texts = seeds;
   for (const auto& a : accepted) texts.push_back(a.long_text);
   const Mat emb = embed_texts_chunked(m, texts);
@@ -68,7 +61,7 @@ std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebui
     e.embedding = row_vector(emb, static_cast<Eigen::Index>(i));
     rows.push_back(std::move(e));
   }
-  auto stored = db_->write([&](store::Connection& c) {
+  auto stored = db_->write([&](store::Writer& c) {
     store::replace_bank(c, m.version, rows);
     return store::load_bank(c, m.version);
   });
@@ -79,7 +72,7 @@ std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebui
 }
 
 std::shared_ptr<const ServingModel> App::activate_version(const std::string& version, const std::string& actor) {
-  auto rec = db_->read([&](store::Connection& c) { return store::get_model(c, version); });
+  auto rec = db_->read([&](store::Reader& c) { return store::get_model(c, version); });
   if (!rec) throw Error(ErrorKind::kNotFound, "model version '" + version + "' does not exist");
   fs::path dir = rec->dir;
   if (!dir.is_absolute()) dir = fs::path(config_.data_dir) / dir;
@@ -92,7 +85,7 @@ std::shared_ptr<const ServingModel> App::activate_version(const std::string& ver
   std::lock_guard lock(bank_mu_);
   m = m->with_bank(bank_for(*m, false));
   const auto previous = model_.get();
-  db_->write([&](store::Connection& c) {
+  db_->write([&](store::Writer& c) {
     store::set_active_model(c, version);
     store::audit(c, actor, "model.activate", "model:" + version,
                  {{"previous", previous ? nlohmann::json(previous->version) : nlohmann::json()}});
@@ -116,9 +109,9 @@ void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
       const std::set<std::int64_t> ids(caption_ids.begin(), caption_ids.end());
       // The accepted ones among them, embedded in chunks (one E_T pass for an import).
       std::vector<store::CaptionRecord> accepted;
-      db_->read([&](store::Connection& c) {
+      db_->read([&](store::Reader& c) {
         for (auto id : ids) {
-          if (auto cap = store::get_caption(c, id); cap && cap->status == "accepted") accepted.push_back(*cap);
+          if (auto cap = store::get_caption(c, id); cap && cap->status == store::CaptionStatus::kAccepted) accepted.push_back(*cap);
         }
       });
       std::vector<std::string> texts;
@@ -129,13 +122,8 @@ void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
       });
       if (had || !accepted.empty()) {
         std::vector<std::int64_t> new_ids;
-        db_->write([&](store::Connection& c) {
-          for (auto id : ids) {
-            c.prepare("DELETE FROM bank_entries WHERE caption_id = ?1 AND model_version = ?2")
-                .bind(1, id)
-                .bind(2, m->version)
-                .run();
-          }
+        db_->write([&](store::Writer& c) {
+          for (auto id : ids) store::remove_bank_caption(c, id, m->version);
           for (std::size_t i = 0; i < accepted.size(); ++i) {
             store::BankEntry e;
             e.caption_id = accepted[i].id;
@@ -170,22 +158,19 @@ void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
 std::optional<std::int64_t> App::maybe_queue_llu(const std::string& actor) {
   std::optional<std::int64_t> id;
   try {
-    id = db_->write([&](store::Connection& c) -> std::optional<std::int64_t> {
+    id = db_->write([&](store::Writer& c) -> std::optional<std::int64_t> {
       if (store::job_pending(c, "llu_update")) return std::nullopt;
-      if (store::count_images(c, std::string("captioned")) < config_.llu_batch) return std::nullopt;
+      if (store::count_images(c, store::ImageStatus::kCaptioned) < config_.llu_batch) return std::nullopt;
       // When the latest llu_update failed (its quality gate, say), its batch is left out
       // until that changes: the next update waits for |B| other captioned images instead
       // of retrying the same batch forever. The left-out images stay captioned and join
       // a later batch once an update succeeds.
       std::set<std::int64_t> left_out;
-      {
-        auto st = c.prepare("SELECT state, params FROM jobs WHERE kind = 'llu_update' ORDER BY id DESC LIMIT 1");
-        if (st.step() && st.col_text(0) == "failed") {
-          const auto p = nlohmann::json::parse(st.col_text(1), nullptr, false);
-          if (p.is_object() && p.contains("image_ids") && p["image_ids"].is_array()) {
-            for (const auto& v : p["image_ids"])
-              if (v.is_number_integer()) left_out.insert(v.get<std::int64_t>());
-          }
+      if (const auto last = store::latest_job(c, "llu_update"); last && last->state == store::JobState::kFailed) {
+        const auto& p = last->params;
+        if (p.is_object() && p.contains("image_ids") && p["image_ids"].is_array()) {
+          for (const auto& v : p["image_ids"])
+            if (v.is_number_integer()) left_out.insert(v.get<std::int64_t>());
         }
       }
       auto candidates = store::captioned_batch(c, config_.llu_batch + static_cast<int>(left_out.size()));

@@ -1,7 +1,6 @@
 #include "olivia/server/auth.hpp"
 
 #include <openssl/crypto.h>
-#include <openssl/evp.h>
 #include <openssl/rand.h>
 
 #include <algorithm>
@@ -9,24 +8,14 @@
 #include <fstream>
 #include <sstream>
 
+#include "olivia/base/sha256.hpp"
 #include "olivia/store/database.hpp"
-#include "olivia/store/records.hpp"
+#include "olivia/store/audit.hpp"
+#include "olivia/store/tokens.hpp"
 
 namespace olivia::server {
 
-std::string sha256_hex(const std::string& bytes) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int len = 0;
-  EVP_Digest(bytes.data(), bytes.size(), md, &len, EVP_sha256(), nullptr);
-  static const char* hex = "0123456789abcdef";
-  std::string out;
-  out.reserve(len * 2);
-  for (unsigned i = 0; i < len; ++i) {
-    out.push_back(hex[md[i] >> 4]);
-    out.push_back(hex[md[i] & 15]);
-  }
-  return out;
-}
+std::string sha256_hex(const std::string& bytes) { return olivia::sha256_hex(bytes); }
 
 bool constant_time_equal(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
@@ -119,7 +108,7 @@ void check_token_name(const std::string& name) {
 void TokenAuth::reload() {
   std::vector<Entry> all = file_entries_;
   if (db_) {
-    const auto rows = db_->read([](store::Connection& c) { return store::list_tokens(c, true); });
+    const auto rows = db_->read([](store::Reader& c) { return store::list_tokens(c, true); });
     for (const auto& t : rows) all.push_back({t.hash, {role_from_name(t.role).value_or(Role::kNone), t.name}});
   }
   loaded_at_ms_ = now_ms();
@@ -158,7 +147,7 @@ void TokenAuth::revoke_via_api(const std::string& name, const std::string& actor
   if (!db_) throw Error(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
   const bool file_admin = std::any_of(file_entries_.begin(), file_entries_.end(),
                                       [](const Entry& e) { return e.who.role == Role::kAdmin; });
-  db_->write([&](store::Connection& c) {
+  db_->write([&](store::Writer& c) {
     const auto t = store::live_token(c, name);
     if (!t) throw Error(ErrorKind::kNotFound, "name: no live token named '" + name.substr(0, 64) + "'");
     if (t->role == "admin" && !file_admin) {
@@ -181,7 +170,7 @@ std::string TokenAuth::create(store::Database& db, Role role, const std::string&
   if (role == Role::kNone) throw Error(ErrorKind::kInvalidArgument, "role: expected robot, operator or admin");
   check_token_name(name);
   std::string token = generate_token();
-  db.write([&](store::Connection& c) {
+  db.write([&](store::Writer& c) {
     store::insert_token(c, name, role_name(role), sha256_hex(token));
     store::audit(c, actor, "token.create", "token:" + name, {{"role", role_name(role)}, {"via", via}});
   });
@@ -190,7 +179,7 @@ std::string TokenAuth::create(store::Database& db, Role role, const std::string&
 
 bool TokenAuth::revoke(store::Database& db, const std::string& name, const std::string& actor,
                        const std::string& via) {
-  return db.write([&](store::Connection& c) {
+  return db.write([&](store::Writer& c) {
     const bool changed = store::revoke_token(c, name);
     if (changed) store::audit(c, actor, "token.revoke", "token:" + name, {{"via", via}});
     return changed;

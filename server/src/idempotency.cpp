@@ -7,6 +7,7 @@
 #include "olivia/server/auth.hpp"
 #include "olivia/server/jobs.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/store/idempotency.hpp"
 
 namespace olivia::server {
 
@@ -71,12 +72,7 @@ Response replay(int status, const std::string& content_type, const std::string& 
 // on the way out of a failed request too.
 void release(store::Database& db, const std::string& principal, const std::string& key) {
   try {
-    db.write([&](store::Connection& c) {
-      c.prepare("DELETE FROM idempotency_keys WHERE principal = ?1 AND key = ?2 AND status = 0")
-          .bind(1, principal)
-          .bind(2, key)
-          .run();
-    });
+    db.write([&](store::Writer& w) { store::release_idempotency_key(w, principal, key); });
   } catch (const std::exception& e) {
     log_warn("could not release an Idempotency-Key", {{"principal", principal}, {"detail", e.what()}});
   }
@@ -112,49 +108,29 @@ Response with_idempotency(store::Database& db, const Request& req, const Route& 
   const std::string& principal = req.actor;
   const double now = unix_now();
   std::optional<Response> answered;
-  db.write([&](store::Connection& c) {
-    c.prepare("DELETE FROM idempotency_keys WHERE created_at < ?1").bind(1, now - limits.window_s).run();
-    {
-      auto st = c.prepare(
-          "SELECT fingerprint, status, content_type, headers, body, created_at FROM idempotency_keys "
-          "WHERE principal = ?1 AND key = ?2");
-      st.bind(1, principal).bind(2, key);
-      if (st.step()) {
-        const auto status = static_cast<int>(st.col_int(1));
-        if (st.col_text(0) != fp) {
-          answered = error_response(422, "idempotency_key_reused",
-                                    "Idempotency-Key: already used for another request (method, path or body "
-                                    "differ); send a new key for a new request");
-          return;
-        }
-        if (status != 0) {
-          answered = replay(status, st.col_text(2), st.col_text(3), st.col_blob(4));
-          return;
-        }
-        if (st.col_double(5) > now - kAbandonedAfterS) {
-          answered = error_response(409, "idempotency_key_in_progress",
-                                    "Idempotency-Key: the first request with this key is still running; "
-                                    "retry later for its answer");
-          answered->headers.emplace_back("Retry-After", "1");
-          return;
-        }
-        // An abandoned reservation: taken over below.
+  db.write([&](store::Writer& w) {
+    store::expire_idempotency_keys(w, now - limits.window_s);
+    if (const auto kept = store::find_idempotency_key(w, principal, key)) {
+      if (kept->fingerprint != fp) {
+        answered = error_response(422, "idempotency_key_reused",
+                                  "Idempotency-Key: already used for another request (method, path or body "
+                                  "differ); send a new key for a new request");
+        return;
       }
+      if (kept->status != 0) {
+        answered = replay(kept->status, kept->content_type, kept->headers_json, kept->body);
+        return;
+      }
+      if (kept->created_at > now - kAbandonedAfterS) {
+        answered = error_response(409, "idempotency_key_in_progress",
+                                  "Idempotency-Key: the first request with this key is still running; "
+                                  "retry later for its answer");
+        answered->headers.emplace_back("Retry-After", "1");
+        return;
+      }
+      // An abandoned reservation: taken over below.
     }
-    c.prepare(
-         "INSERT OR REPLACE INTO idempotency_keys(principal, key, fingerprint, status, created_at) "
-         "VALUES (?1, ?2, ?3, 0, ?4)")
-        .bind(1, principal)
-        .bind(2, key)
-        .bind(3, fp)
-        .bind(4, now)
-        .run();
-    c.prepare(
-         "DELETE FROM idempotency_keys WHERE principal = ?1 AND rowid IN (SELECT rowid FROM idempotency_keys "
-         "WHERE principal = ?1 ORDER BY created_at DESC, rowid DESC LIMIT -1 OFFSET ?2)")
-        .bind(1, principal)
-        .bind(2, limits.per_principal)
-        .run();
+    store::reserve_idempotency_key(w, principal, key, fp, now, limits.per_principal);
   });
   if (answered) return std::move(*answered);
 
@@ -172,17 +148,8 @@ Response with_idempotency(store::Database& db, const Request& req, const Route& 
   try {
     nlohmann::json headers = nlohmann::json::array();
     for (const auto& [name, value] : res.headers) headers.push_back({name, value});
-    db.write([&](store::Connection& c) {
-      c.prepare(
-           "UPDATE idempotency_keys SET status = ?3, content_type = ?4, headers = ?5, body = ?6 "
-           "WHERE principal = ?1 AND key = ?2")
-          .bind(1, principal)
-          .bind(2, key)
-          .bind(3, res.status)
-          .bind(4, res.content_type)
-          .bind(5, headers.dump())
-          .bind_blob(6, res.body.data(), res.body.size())
-          .run();
+    db.write([&](store::Writer& w) {
+      store::record_idempotent_answer(w, principal, key, res.status, res.content_type, headers.dump(), res.body);
     });
   } catch (const std::exception& e) {
     // The work is done and its answer goes out; only a retry would do it again.
@@ -194,10 +161,7 @@ Response with_idempotency(store::Database& db, const Request& req, const Route& 
 
 void forget_unfinished_idempotent_requests(store::Database& db) {
   try {
-    const int n = db.write([](store::Connection& c) {
-      c.exec("DELETE FROM idempotency_keys WHERE status = 0");
-      return c.changes();
-    });
+    const int n = db.write([](store::Writer& w) { return store::forget_reservations(w); });
     if (n > 0) log_info("forgot Idempotency-Keys whose request never finished", {{"count", n}});
   } catch (const std::exception& e) {
     log_warn("could not clear unfinished Idempotency-Keys", {{"detail", e.what()}});

@@ -1,4 +1,4 @@
-// JobRunner (leases, heartbeats, cancel, restart recovery) and the LLU buffer queue.
+// JobRunner: leases, heartbeats, cancel, restart recovery.
 #include "olivia/server/jobs.hpp"
 
 #include <sys/resource.h>
@@ -10,6 +10,7 @@
 #include <random>
 
 #include "olivia/server/log.hpp"
+#include "olivia/store/images.hpp"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -21,8 +22,7 @@ double unix_now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-namespace {
-// Lowers the calling thread's scheduling priority (Linux: setpriority on the tid).
+// Linux: setpriority on the thread's tid.
 void lower_thread_priority() {
   const auto tid = static_cast<id_t>(::syscall(SYS_gettid));
   ::setpriority(PRIO_PROCESS, tid, 10);
@@ -32,7 +32,6 @@ void lower_thread_priority() {
   omp_set_num_threads(1);
 #endif
 }
-}  // namespace
 
 void JobContext::step(double fraction, std::int64_t step, std::optional<double> loss) {
   last_fraction_ = fraction;
@@ -40,7 +39,7 @@ void JobContext::step(double fraction, std::int64_t step, std::optional<double> 
   last_loss_ = loss;
   if (stopping_) throw JobStopped{"the daemon is stopping", false};
   bool ours = false, cancel = false;
-  db_.write([&](store::Connection& c) {
+  db_.write([&](store::Writer& c) {
     ours = store::heartbeat_job(c, job_.id, owner_, unix_now(), lease_s_, std::clamp(fraction, 0.0, 1.0), step, loss);
     cancel = store::cancel_requested(c, job_.id);
   });
@@ -60,7 +59,7 @@ int JobRunner::start() {
   if (worker_.joinable()) return 0;
   // One daemon per data directory: every job still marked running belongs to a
   // process that is gone, so recover them all now rather than wait for the lease.
-  const int n = db_.write([&](store::Connection& c) {
+  const int n = db_.write([&](store::Writer& c) {
     return store::recover_jobs(c, owner_, unix_now(), max_attempts_, /*force=*/true);
   });
   if (n > 0) log_warn("recovered jobs left running by an earlier process", {{"count", n}});
@@ -90,7 +89,7 @@ void JobRunner::loop() {
   while (!stopping_) {
     std::optional<store::JobRecord> job;
     try {
-      job = db_.write([&](store::Connection& c) {
+      job = db_.write([&](store::Writer& c) {
         store::recover_jobs(c, owner_, unix_now(), max_attempts_, false);
         return store::claim_next_job(c, owner_, unix_now(), lease_s_);
       });
@@ -112,12 +111,12 @@ void JobRunner::loop() {
 void JobRunner::run_one(const store::JobRecord& job) {
   log_info("job started", {{"job", job.id}, {"kind", job.kind}, {"attempt", job.attempts}});
   const auto t0 = std::chrono::steady_clock::now();
-  std::string state = "succeeded";
+  store::JobState state = store::JobState::kSucceeded;
   std::optional<std::string> error;
   nlohmann::json metrics = nlohmann::json::object();
   auto it = handlers_.find(job.kind);
   if (it == handlers_.end()) {
-    state = "failed";
+    state = store::JobState::kFailed;
     error = "job kind '" + job.kind + "' is not supported by this daemon";
   } else {
     JobContext ctx(db_, job, owner_, lease_s_, stopping_);
@@ -129,149 +128,22 @@ void JobRunner::run_one(const store::JobRecord& job) {
         log_warn("job interrupted by shutdown", {{"job", job.id}});
         return;
       }
-      state = s.cancelled ? "cancelled" : "failed";
+      state = s.cancelled ? store::JobState::kCancelled : store::JobState::kFailed;
       error = s.reason;
     } catch (const std::exception& e) {
-      state = "failed";
+      state = store::JobState::kFailed;
       error = e.what();
     }
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (metrics.is_object()) metrics["seconds"] = secs;
   try {
-    db_.write([&](store::Connection& c) { store::finish_job(c, job.id, state, metrics, error); });
+    db_.write([&](store::Writer& c) { store::finish_job(c, job.id, state, metrics, error); });
   } catch (const std::exception& e) {
     log_error("cannot record the end of a job", {{"job", job.id}, {"detail", e.what()}});
   }
   log_info("job finished", {{"job", job.id}, {"kind", job.kind}, {"state", state}, {"seconds", secs},
                             {"error", error ? nlohmann::json(*error) : nlohmann::json()}});
-}
-
-// ---- LluBuffer ----------------------------------------------------------------------
-
-LluBuffer::LluBuffer(store::Database& db, const store::BlobStore& blobs, double dedup_cosine, std::size_t capacity)
-    : db_(db), blobs_(blobs), dedup_(dedup_cosine), capacity_(capacity) {
-  try {
-    auto recent = db_.read([](store::Connection& c) { return store::recent_image_embeddings(c, 256); });
-    for (auto& e : recent) recent_.push_back(std::move(e));
-  } catch (const std::exception&) {
-  }
-  worker_ = std::thread([this] { loop(); });
-}
-
-LluBuffer::~LluBuffer() { stop(); }
-
-bool LluBuffer::offer(BufferedFrame f) {
-  {
-    std::lock_guard lock(mu_);
-    if (stopping_ || queue_.size() >= capacity_) {
-      ++full_;
-      return false;
-    }
-    queue_.push_back(std::move(f));
-  }
-  cv_.notify_one();
-  return true;
-}
-
-void LluBuffer::stop() {
-  {
-    std::lock_guard lock(mu_);
-    stopping_ = true;
-  }
-  cv_.notify_all();
-  if (worker_.joinable()) worker_.join();
-}
-
-void LluBuffer::flush() {
-  std::unique_lock lock(mu_);
-  idle_cv_.wait(lock, [&] { return queue_.empty() && !busy_; });
-}
-
-std::size_t LluBuffer::depth() const {
-  std::lock_guard lock(mu_);
-  return queue_.size();
-}
-
-LluBuffer::Counts LluBuffer::counts() const {
-  return {stored_.load(), duplicate_.load(), full_.load(), sampled_out_.load(), failed_.load()};
-}
-
-bool LluBuffer::near_duplicate(const std::vector<float>& e) const {
-  for (const auto& r : recent_) {
-    if (r.size() != e.size()) continue;
-    double dot = 0;
-    for (std::size_t i = 0; i < e.size(); ++i) dot += static_cast<double>(r[i]) * e[i];
-    if (dot > dedup_) return true;
-  }
-  return false;
-}
-
-std::optional<std::int64_t> LluBuffer::known_id(const std::string& sha256) const {
-  std::lock_guard lock(mu_);
-  const auto it = known_.find(sha256);
-  if (it == known_.end()) return std::nullopt;
-  return it->second;
-}
-
-void LluBuffer::loop() {
-  lower_thread_priority();
-  for (;;) {
-    BufferedFrame f;
-    {
-      std::unique_lock lock(mu_);
-      cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
-      if (queue_.empty()) {
-        idle_cv_.notify_all();
-        return;
-      }
-      f = std::move(queue_.front());
-      queue_.pop_front();
-      busy_ = true;
-    }
-    try {
-      if (near_duplicate(f.embedding)) {
-        ++duplicate_;
-      } else {
-        blobs_.put(f.sha256, f.bytes);
-        store::NewImage img;
-        img.sha256 = f.sha256;
-        img.mime = f.mime;
-        img.width = f.width;
-        img.height = f.height;
-        img.bytes = static_cast<std::int64_t>(f.bytes.size());
-        img.robot_id = f.robot_id;
-        img.origin = "plan";
-        img.embedding = f.embedding;
-        auto [id, created] = db_.write([&](store::Connection& c) { return store::insert_image(c, img); });
-        {
-          std::lock_guard lock(mu_);
-          if (known_.emplace(f.sha256, id).second) {
-            known_order_.push_back(f.sha256);
-            if (known_order_.size() > 4096) {
-              known_.erase(known_order_.front());
-              known_order_.pop_front();
-            }
-          }
-        }
-        if (created) {
-          ++stored_;
-          recent_.push_back(std::move(f.embedding));
-          if (recent_.size() > 256) recent_.pop_front();
-        } else {
-          ++duplicate_;
-        }
-      }
-    } catch (const std::exception& e) {
-      ++failed_;
-      log_warn("LLU buffer could not store a frame", {{"detail", e.what()}});
-    }
-    {
-      std::lock_guard lock(mu_);
-      busy_ = false;
-      if (queue_.empty()) idle_cv_.notify_all();
-    }
-  }
 }
 
 }  // namespace olivia::server

@@ -24,7 +24,7 @@ std::optional<std::string> query_enum(const Request& req, const char* name, std:
 }
 
 store::ImageRecord image_or_404(App& app, std::int64_t id) {
-  auto img = app.db().read([&](store::Connection& c) { return store::get_image(c, id); });
+  auto img = app.db().read([&](store::Reader& c) { return store::get_image(c, id); });
   if (!img) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
   return *img;
 }
@@ -52,7 +52,7 @@ CheckedUpload check_upload(App& app, std::string bytes, const std::string& name)
 std::pair<store::ImageRecord, bool> store_upload(App& app, const CheckedUpload& u,
                                                  const std::optional<std::string>& robot, const std::string& origin,
                                                  const std::string& actor) {
-  if (auto existing = app.db().read([&](store::Connection& c) { return store::find_image_by_sha(c, u.sha256); })) {
+  if (auto existing = app.db().read([&](store::Reader& c) { return store::find_image_by_sha(c, u.sha256); })) {
     return {*existing, false};
   }
   store::NewImage ni;
@@ -65,7 +65,7 @@ std::pair<store::ImageRecord, bool> store_upload(App& app, const CheckedUpload& 
   ni.origin = origin;
   ni.embedding = u.embedding;
   app.blobs().put(u.sha256, u.bytes);  // durable before the row that names it
-  return app.db().write([&](store::Connection& c) {
+  return app.db().write([&](store::Writer& c) {
     auto [id, created] = store::insert_image(c, ni);
     if (created) store::audit(c, actor, "image.create", "image:" + std::to_string(id), {{"sha256", u.sha256}});
     return std::make_pair(*store::get_image(c, id), created);
@@ -74,10 +74,12 @@ std::pair<store::ImageRecord, bool> store_upload(App& app, const CheckedUpload& 
 
 Response list_images(App& app, Request& req) {
   store::ImageFilter f;
-  f.status = query_enum(req, "status", {"buffered", "captioned", "trained", "rejected"});
+  if (auto s = query_enum(req, "status", {"buffered", "captioned", "trained", "rejected"})) {
+    f.status = store::parse_image_status(*s);
+  }
   if (auto r = req.query_param("robot_id"); r && !r->empty()) f.robot_id = *r;
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_images(c, f, one_more(p)); });
+  auto items = app.db().read([&](store::Reader& c) { return store::list_images(c, f, one_more(p)); });
   return Response::json(page_json("images", items, p));
 }
 
@@ -130,7 +132,7 @@ Response upload_images(App& app, Request& req) {
 
 Response get_image(App& app, Request& req) {
   const auto id = id_param(req);
-  auto [img, caps] = app.db().read([&](store::Connection& c) {
+  auto [img, caps] = app.db().read([&](store::Reader& c) {
     auto i = store::get_image(c, id);
     store::CaptionFilter f;
     f.image_id = id;
@@ -160,7 +162,7 @@ Response delete_image(App& app, Request& req) {
   const auto id = id_param(req);
   std::vector<std::int64_t> caption_ids;
   std::string sha;
-  app.db().write([&](store::Connection& c) {
+  app.db().write([&](store::Writer& c) {
     auto img = store::get_image(c, id);
     if (!img) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
     sha = img->sha256;
@@ -176,7 +178,8 @@ Response delete_image(App& app, Request& req) {
 }
 
 struct CaptionInput {
-  std::string long_text, short_text, source, status;
+  std::string long_text, short_text, source;
+  store::CaptionStatus status = store::CaptionStatus::kPending;
 };
 
 // `tokens`: the daemon requires tokens, so the caller has an identity. Then
@@ -199,18 +202,17 @@ CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, bo
                                                "\" is not the caller; an operator captions as \"operator:" + actor + "\"");
   }
   // Operators' captions are accepted as given; a teacher's wait for review.
-  in.status = str_field(j, "status", prefix + "status", false, 16,
-                        in.source.rfind("teacher:", 0) == 0 ? "pending" : "accepted");
-  if (in.status != "pending" && in.status != "accepted" && in.status != "rejected") {
-    bad_request(prefix + "status: expected pending, accepted or rejected");
-  }
+  const auto status = store::parse_caption_status(str_field(j, "status", prefix + "status", false, 16,
+                                                            in.source.rfind("teacher:", 0) == 0 ? "pending" : "accepted"));
+  if (!status) bad_request(prefix + "status: expected pending, accepted or rejected");
+  in.status = *status;
   return in;
 }
 
 Response add_caption(App& app, Request& req) {
   const auto id = id_param(req);
   const auto in = caption_input(json_body(req), req.actor, app.auth().enabled(), "");
-  auto rec = app.db().write([&](store::Connection& c) {
+  auto rec = app.db().write([&](store::Writer& c) {
     if (!store::get_image(c, id)) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
     auto r = store::insert_caption(c, id, in.long_text, in.short_text, in.source, in.status, req.actor);
     store::audit(c, req.actor, "caption.create", "caption:" + std::to_string(r.id),
@@ -248,7 +250,7 @@ Response import_captions(App& app, Request& req) {
       if (field(j, "image_id")) image_id = int_field(j, "image_id", prefix + "image_id", true, 1, INT64_MAX);
       if (field(j, "image_sha256")) sha = str_field(j, "image_sha256", prefix + "image_sha256", true, 64);
       if (!image_id && sha.empty()) bad_request(prefix + "image_id: missing (give image_id or image_sha256)");
-      auto [rec, is_new] = app.db().write([&](store::Connection& c) {
+      auto [rec, is_new] = app.db().write([&](store::Writer& c) {
         std::optional<store::ImageRecord> img = image_id ? store::get_image(c, *image_id) : store::find_image_by_sha(c, sha);
         if (!img) throw HttpError(ErrorKind::kNotFound, prefix + "image " + (image_id ? std::to_string(*image_id) : sha) + " does not exist");
         if (auto existing = store::find_caption(c, img->id, cap.long_text, cap.short_text, cap.source)) {
@@ -289,7 +291,9 @@ Response import_captions(App& app, Request& req) {
 
 store::CaptionFilter caption_filter(const Request& req) {
   store::CaptionFilter f;
-  f.status = query_enum(req, "status", {"pending", "accepted", "rejected"});
+  if (auto s = query_enum(req, "status", {"pending", "accepted", "rejected"})) {
+    f.status = store::parse_caption_status(*s);
+  }
   if (auto s = req.query_param("source"); s && !s->empty()) f.source = *s;
   if (auto s = req.query_param("image_id"); s && !s->empty()) {
     Request tmp;
@@ -302,14 +306,14 @@ store::CaptionFilter caption_filter(const Request& req) {
 Response list_captions(App& app, Request& req) {
   const auto f = caption_filter(req);
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_captions(c, f, one_more(p)); });
+  auto items = app.db().read([&](store::Reader& c) { return store::list_captions(c, f, one_more(p)); });
   return Response::json(page_json("captions", items, p));
 }
 
 Response export_captions(App& app, Request& req) {
   const auto f = caption_filter(req);
   std::string out;
-  app.db().read([&](store::Connection& c) {
+  app.db().read([&](store::Reader& c) {
     store::Page p{1000, std::nullopt};
     for (;;) {
       auto items = store::list_captions(c, f, one_more(p));
@@ -329,7 +333,7 @@ Response export_captions(App& app, Request& req) {
 }
 
 nlohmann::json caption_with_revisions(App& app, std::int64_t id) {
-  auto [cap, revs] = app.db().read([&](store::Connection& c) {
+  auto [cap, revs] = app.db().read([&](store::Reader& c) {
     return std::make_pair(store::get_caption(c, id), store::caption_revisions(c, id));
   });
   if (!cap) throw HttpError(ErrorKind::kNotFound, "caption " + std::to_string(id) + " does not exist");
@@ -350,25 +354,28 @@ Response patch_caption(App& app, Request& req) {
   store::CaptionEdit e;
   if (field(j, "long")) e.long_text = str_field(j, "long", "long", true, kMaxLong);
   if (field(j, "short")) e.short_text = str_field(j, "short", "short", true, kMaxShort);
-  if (field(j, "status")) e.status = str_field(j, "status", "status", true, 16);
+  if (field(j, "status")) {
+    e.status = store::parse_caption_status(str_field(j, "status", "status", true, 16));
+    if (!e.status) bad_request("status: expected pending, accepted or rejected");
+  }
   if (const auto* a = field(j, "action")) {  // "accept" / "reject" as a convenience
     if (!a->is_string() || (*a != "accept" && *a != "reject")) bad_request("action: expected \"accept\" or \"reject\"");
-    e.status = *a == "accept" ? "accepted" : "rejected";
+    e.status = *a == "accept" ? store::CaptionStatus::kAccepted : store::CaptionStatus::kRejected;
   }
   if (!e.long_text && !e.short_text && !e.status) bad_request("body: nothing to change (long, short, status or action)");
   if ((e.long_text && e.long_text->empty()) || (e.short_text && e.short_text->empty())) {
     bad_request(e.long_text && e.long_text->empty() ? "long: must not be empty" : "short: must not be empty");
   }
-  if (e.status && *e.status != "pending" && *e.status != "accepted" && *e.status != "rejected") {
-    bad_request("status: expected pending, accepted or rejected");
-  }
-  app.db().write([&](store::Connection& c) {
+  app.db().write([&](store::Writer& c) {
     auto before = store::get_caption(c, id);
     if (!before) throw HttpError(ErrorKind::kNotFound, "caption " + std::to_string(id) + " does not exist");
     auto after = store::update_caption(c, id, e, req.actor);
     std::string action = "caption.edit";
-    if (after.status != before->status) action = after.status == "accepted" ? "caption.accept"
-                                                : after.status == "rejected" ? "caption.reject" : "caption.reopen";
+    if (after.status != before->status) {
+      action = after.status == store::CaptionStatus::kAccepted   ? "caption.accept"
+               : after.status == store::CaptionStatus::kRejected ? "caption.reject"
+                                                                 : "caption.reopen";
+    }
     store::audit(c, req.actor, action, "caption:" + std::to_string(id),
                  {{"revision", after.revision}, {"from", before->status}, {"to", after.status}});
   });
@@ -384,7 +391,7 @@ Response teacher_run(App& app, Request& req) {
   }
   const nlohmann::json j = req.body.empty() ? nlohmann::json::object() : json_body(req);
   const auto params = teacher_run_params(app.db(), j, app.config().llu_batch);
-  auto job = app.db().write([&](store::Connection& c) {
+  auto job = app.db().write([&](store::Writer& c) {
     if (store::job_pending(c, "teacher_run")) {
       throw HttpError(ErrorKind::kConflict, "a teacher_run job is already queued or running");
     }
@@ -410,7 +417,7 @@ Response get_bank(App& app, Request&) {
 }
 
 Response rebuild_bank(App& app, Request& req) {
-  auto job = app.db().write([&](store::Connection& c) {
+  auto job = app.db().write([&](store::Writer& c) {
     // One rebuild at a time, as POST /v1/jobs refuses a duplicate: a second would redo
     // the same work (500 queued in 0.2 s were seen).
     if (store::job_pending(c, "rebuild_bank")) {

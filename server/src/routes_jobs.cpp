@@ -1,5 +1,5 @@
 // Jobs (operator role): create, list, get, server-sent progress events, cancel.
-// Kinds: llu_update, rebuild_bank, train (llu.cpp) and teacher_run (teacher.cpp).
+// Kinds: llu_update, rebuild_bank, train (job_*.cpp) and teacher_run (teacher.cpp).
 #include <thread>
 
 #include "inputs.hpp"
@@ -10,7 +10,7 @@ namespace olivia::server {
 namespace {
 
 store::JobRecord job_or_404(App& app, std::int64_t id) {
-  auto j = app.db().read([&](store::Connection& c) { return store::get_job(c, id); });
+  auto j = app.db().read([&](store::Reader& c) { return store::get_job(c, id); });
   if (!j) throw HttpError(ErrorKind::kNotFound, "job " + std::to_string(id) + " does not exist");
   return *j;
 }
@@ -55,7 +55,7 @@ Response create_job(App& app, Request& req) {
     }
     params = teacher_run_params(app.db(), params, app.config().llu_batch);
   }
-  auto job = app.db().write([&](store::Connection& c) {
+  auto job = app.db().write([&](store::Writer& c) {
     if (store::job_pending(c, kind)) {
       throw HttpError(ErrorKind::kConflict, "kind: a " + kind + " job is already queued or running");
     }
@@ -70,17 +70,15 @@ Response create_job(App& app, Request& req) {
 Response list_jobs(App& app, Request& req) {
   store::JobFilter f;
   if (auto s = req.query_param("state"); s && !s->empty()) {
-    if (*s != "queued" && *s != "running" && *s != "succeeded" && *s != "failed" && *s != "cancelled") {
-      bad_request("state: expected queued, running, succeeded, failed or cancelled");
-    }
-    f.state = *s;
+    f.state = store::parse_job_state(*s);
+    if (!f.state) bad_request("state: expected queued, running, succeeded, failed or cancelled");
   }
   if (auto k = req.query_param("kind"); k && !k->empty()) {
     if (!store::valid_job_kind(*k)) bad_request("kind: expected llu_update, rebuild_bank, train or teacher_run");
     f.kind = *k;
   }
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_jobs(c, f, one_more(p)); });
+  auto items = app.db().read([&](store::Reader& c) { return store::list_jobs(c, f, one_more(p)); });
   return Response::json(page_json("jobs", items, p));
 }
 
@@ -119,7 +117,7 @@ Response job_events(App& app, Request& req) {
       }
       std::optional<store::JobRecord> job;
       try {
-        job = a->db().read([&](store::Connection& c) { return store::get_job(c, id); });
+        job = a->db().read([&](store::Reader& c) { return store::get_job(c, id); });
       } catch (const std::exception&) {
       }
       if (!job) {
@@ -153,18 +151,19 @@ Response job_events(App& app, Request& req) {
 
 Response cancel_job(App& app, Request& req) {
   const auto id = id_param(req);
-  auto state = app.db().write([&](store::Connection& c) {
+  auto state = app.db().write([&](store::Writer& c) {
     auto before = store::get_job(c, id);
     if (!before) throw HttpError(ErrorKind::kNotFound, "job " + std::to_string(id) + " does not exist");
-    if (before->finished()) throw HttpError(ErrorKind::kConflict, "job " + std::to_string(id) + " already " + before->state);
+    if (before->finished()) throw HttpError(ErrorKind::kConflict, "job " + std::to_string(id) + " already " + store::to_string(before->state));
     auto s = store::request_cancel(c, id);
     store::audit(c, req.actor, "job.cancel", "job:" + std::to_string(id), {{"state", before->state}});
     return *s;
   });
   auto job = job_or_404(app, id);
   auto j = job.to_json();
-  j["cancel"] = state == "cancelled" ? "done" : "requested";
-  return Response::json(j, state == "cancelled" ? 200 : 202);
+  const bool done = state == store::JobState::kCancelled;
+  j["cancel"] = done ? "done" : "requested";
+  return Response::json(j, done ? 200 : 202);
 }
 
 }  // namespace

@@ -24,7 +24,7 @@ nlohmann::json model_json(const store::ModelRecord& m, const std::string& servin
 Response list_models(App& app, Request&) {
   const auto m = app.model().get();
   const std::string serving = m ? m->version : "";
-  auto items = app.db().read([](store::Connection& c) { return store::list_models(c); });
+  auto items = app.db().read([](store::Reader& c) { return store::list_models(c); });
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& r : items) arr.push_back(model_json(r, serving));
   return Response::json({{"models", arr}, {"next_cursor", nullptr}, {"serving", m ? nlohmann::json(serving) : nlohmann::json()}});
@@ -32,7 +32,7 @@ Response list_models(App& app, Request&) {
 
 Response get_model(App& app, Request& req) {
   const auto v = version_param(req);
-  auto rec = app.db().read([&](store::Connection& c) { return store::get_model(c, v); });
+  auto rec = app.db().read([&](store::Reader& c) { return store::get_model(c, v); });
   if (!rec) throw HttpError(ErrorKind::kNotFound, "model version '" + v + "' does not exist");
   const auto m = app.model().get();
   auto j = model_json(*rec, m ? m->version : "");
@@ -47,7 +47,7 @@ Response activate(App& app, Request& req) {
   const auto before = app.model().get();
   auto m = app.activate_version(v, req.actor);
   // The whole model record (as GET /v1/models/{version} answers), plus what changed.
-  auto rec = app.db().read([&](store::Connection& c) { return store::get_model(c, m->version); });
+  auto rec = app.db().read([&](store::Reader& c) { return store::get_model(c, m->version); });
   nlohmann::json j = rec ? model_json(*rec, m->version) : nlohmann::json{{"version", m->version}};
   j["active"] = true;
   j["previous"] = before ? nlohmann::json(before->version) : nlohmann::json();
@@ -57,7 +57,7 @@ Response activate(App& app, Request& req) {
 
 Response list_tokens(App& app, Request&) {
   nlohmann::json arr = nlohmann::json::array();
-  for (const auto& t : app.db().read([](store::Connection& c) { return store::list_tokens(c, false); })) {
+  for (const auto& t : app.db().read([](store::Reader& c) { return store::list_tokens(c, false); })) {
     arr.push_back({{"id", t.id}, {"name", t.name}, {"role", t.role}, {"created_at", t.created_at},
                    {"revoked_at", t.revoked_at ? nlohmann::json(*t.revoked_at) : nlohmann::json()}});
   }
@@ -99,7 +99,7 @@ Response who_am_i(App& app, Request& req) {
 
 Response list_audit(App& app, Request& req) {
   const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Connection& c) { return store::list_audit(c, one_more(p)); });
+  auto items = app.db().read([&](store::Reader& c) { return store::list_audit(c, one_more(p)); });
   const nlohmann::json next = trim_page(items, p);
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& e : items) {

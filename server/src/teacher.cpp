@@ -5,6 +5,9 @@
 
 #include "inputs.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/store/audit.hpp"
+#include "olivia/store/captions.hpp"
+#include "olivia/store/images.hpp"
 #include "olivia/store/storage.hpp"
 
 namespace olivia::server {
@@ -99,7 +102,7 @@ nlohmann::json teacher_run_params(store::Database& db, const nlohmann::json& j, 
     for (std::size_t i = 0; i < arr->size(); ++i) {
       if (!(*arr)[i].is_number_integer()) bad_request("image_ids[" + std::to_string(i) + "]: expected an integer");
     }
-    db.read([&](store::Connection& c) {
+    db.read([&](store::Reader& c) {
       for (const auto& v : *arr) {
         const auto id = v.get<std::int64_t>();
         if (!store::get_image(c, id)) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
@@ -108,13 +111,9 @@ nlohmann::json teacher_run_params(store::Database& db, const nlohmann::json& j, 
     });
   } else {
     const auto limit = int_field(j, "limit", "limit", false, 1, 10000, std::clamp<std::int64_t>(default_limit, 1, 10000));
-    db.read([&](store::Connection& c) {
-      auto st = c.prepare(
-          "SELECT id FROM images WHERE status = 'buffered' AND NOT EXISTS "
-          "(SELECT 1 FROM captions WHERE image_id = images.id AND status != 'rejected') ORDER BY id LIMIT ?1");
-      st.bind(1, limit);
-      while (st.step()) ids.push_back(st.col_int(0));
-    });
+    for (auto id : db.read([&](store::Reader& r) { return store::uncaptioned_images(r, static_cast<int>(limit)); })) {
+      ids.push_back(id);
+    }
   }
   return {{"image_ids", ids}};
 }
@@ -141,11 +140,9 @@ nlohmann::json TeacherJob::run(JobContext& ctx) {
     try {
       std::optional<store::ImageRecord> img;
       bool done_before = false;
-      db_.read([&](store::Connection& c) {
+      db_.read([&](store::Reader& c) {
         img = store::get_image(c, id);
-        auto st = c.prepare("SELECT 1 FROM captions WHERE image_id = ?1 AND source = ?2 AND status != 'rejected' LIMIT 1");
-        st.bind(1, id).bind(2, source);
-        done_before = st.step();
+        done_before = store::has_live_caption_from(c, id, source);
       });
       if (!img) {
         ++missing;  // deleted since the job was queued
@@ -153,9 +150,9 @@ nlohmann::json TeacherJob::run(JobContext& ctx) {
         ++skipped;
       } else {
         const auto cap = teacher_.caption(blobs_.get(img->sha256), img->mime);
-        const auto caption_id = db_.write([&](store::Connection& c) {
+        const auto caption_id = db_.write([&](store::Writer& c) {
           if (!store::get_image(c, id)) return std::int64_t{0};  // deleted while the teacher answered
-          auto rec = store::insert_caption(c, id, cap.long_text, cap.short_text, source, "pending", source);
+          auto rec = store::insert_caption(c, id, cap.long_text, cap.short_text, source, store::CaptionStatus::kPending, source);
           store::audit(c, source, "caption.create", "caption:" + std::to_string(rec.id),
                        {{"image_id", id}, {"status", "pending"}, {"job", ctx.job().id}});
           return rec.id;

@@ -5,7 +5,7 @@
 
 #include "olivia/server/auth.hpp"
 #include "olivia/store/database.hpp"
-#include "olivia/store/records.hpp"
+#include "olivia/store/tokens.hpp"
 
 namespace olivia::server {
 
@@ -50,7 +50,7 @@ int run_token_command(const std::vector<std::string>& args) {
       return 0;
     }
     if (verb == "list") {
-      const auto rows = db.read([](store::Connection& c) { return store::list_tokens(c, false); });
+      const auto rows = db.read([](store::Reader& c) { return store::list_tokens(c, false); });
       std::printf("%-24s %-9s %-26s %s\n", "NAME", "ROLE", "CREATED", "REVOKED");
       for (const auto& t : rows) {
         std::printf("%-24s %-9s %-26s %s\n", t.name.c_str(), t.role.c_str(), t.created_at.c_str(),

@@ -8,14 +8,19 @@
 #include <fstream>
 #include <sstream>
 
-#include "olivia/store/records.hpp"
+#include "olivia/store/blobs.hpp"
+
+#include "olivia/base/file_io.hpp"
 #include "olivia/store/storage.hpp"
+#include "sql.hpp"
 
 namespace olivia::store {
 
 namespace fs = std::filesystem;
 
-bool storage_full_errno(int err) noexcept { return err == ENOSPC || err == EDQUOT; }
+bool storage_full_errno(int err) noexcept {
+  return err == ENOSPC || err == EDQUOT;
+}
 
 void throw_write_error(const std::string& what, int err) {
   const std::string msg = what + ": " + std::strerror(err);
@@ -23,44 +28,30 @@ void throw_write_error(const std::string& what, int err) {
   throw StoreError(ErrorKind::kIo, msg);
 }
 
-void fsync_directory(const fs::path& dir) {
-  int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (fd < 0) return;
-  ::fsync(fd);
-  ::close(fd);
-}
+namespace {
 
+// base's durable write, its errors as the store's: a full disk is a StorageFullError.
 void write_file_durably(const fs::path& path, const std::string& bytes) {
-  const fs::path tmp = path.string() + ".tmp";
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw_write_error("cannot create " + tmp.string(), errno);
-  // On failure the partial temp file goes: on a full disk it holds the space others need.
-  auto fail = [&](const std::string& what, int err) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw_write_error(what + " " + tmp.string(), err);
-  };
-  std::size_t off = 0;
-  while (off < bytes.size()) {
-    ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) fail("cannot write", n < 0 ? errno : ENOSPC);  // 0 bytes written: no room
-    off += static_cast<std::size_t>(n);
+  try {
+    write_file_atomic(path, bytes);
+  } catch (const IoError& e) {
+    if (storage_full_errno(e.os_error())) throw StorageFullError(e.what(), e.os_error());
+    throw StoreError(ErrorKind::kIo, e.what());
   }
-  if (::fsync(fd) != 0) fail("cannot fsync", errno);
-  ::close(fd);
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw_write_error("cannot rename " + tmp.string(), ec.value());
-  fsync_directory(path.parent_path());
 }
 
-BlobStore::BlobStore(fs::path root) : root_(std::move(root)) { fs::create_directories(root_); }
+}  // namespace
+
+BlobStore::BlobStore(fs::path root) : root_(std::move(root)) {
+  fs::create_directories(root_);
+}
 
 fs::path BlobStore::path_for(const std::string& sha) const {
   bool ok = sha.size() == 64;
   for (char ch : sha) ok = ok && ((ch >= '0' && ch <= '9') || (ch >= 'a' && ch <= 'f'));
-  if (!ok) throw StoreError(ErrorKind::kInvalidArgument, "not a sha256 hex digest: '" + sha.substr(0, 80) + "'");
+  if (!ok)
+    throw StoreError(ErrorKind::kInvalidArgument,
+                     "not a sha256 hex digest: '" + sha.substr(0, 80) + "'");
   return root_ / sha.substr(0, 2) / sha;
 }
 
@@ -72,7 +63,8 @@ bool BlobStore::exists(const std::string& sha) const {
 void BlobStore::put(const std::string& sha, const std::string& bytes) const {
   const auto p = path_for(sha);
   std::error_code ec;
-  if (fs::is_regular_file(p, ec) && static_cast<std::size_t>(fs::file_size(p, ec)) == bytes.size()) return;
+  if (fs::is_regular_file(p, ec) && static_cast<std::size_t>(fs::file_size(p, ec)) == bytes.size())
+    return;
   fs::create_directories(p.parent_path(), ec);
   if (ec) throw_write_error("cannot create " + p.parent_path().string(), ec.value());
   write_file_durably(p, bytes);
@@ -122,6 +114,8 @@ std::optional<std::uint64_t> free_bytes(const fs::path& dir) {
   return static_cast<std::uint64_t>(s.f_bavail) * static_cast<std::uint64_t>(s.f_frsize);
 }
 
-std::string BlobStore::probe_writable() const { return probe_write(root_).message; }
+std::string BlobStore::probe_writable() const {
+  return probe_write(root_).message;
+}
 
 }  // namespace olivia::store

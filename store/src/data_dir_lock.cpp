@@ -14,7 +14,8 @@ namespace olivia::store {
 DataDirLock::DataDirLock(const std::filesystem::path& dir) {
   const auto file = dir / "oliviad.lock";
   fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd_ < 0) throw StoreError(ErrorKind::kIo, "cannot open " + file.string() + ": " + std::strerror(errno));
+  if (fd_ < 0)
+    throw StoreError(ErrorKind::kIo, "cannot open " + file.string() + ": " + std::strerror(errno));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
     char buf[32] = {};
@@ -24,9 +25,9 @@ DataDirLock::DataDirLock(const std::filesystem::path& dir) {
     ::close(fd_);
     fd_ = -1;
     if (err == EWOULDBLOCK) {
-      throw StoreError(ErrorKind::kConflict, "the data directory " + dir.string() + " is in use by another oliviad" +
-                                                 (pid.empty() ? "" : " (pid " + pid + ")") +
-                                                 ": one daemon per --data");
+      throw StoreError(ErrorKind::kConflict,
+                       "the data directory " + dir.string() + " is in use by another oliviad" +
+                           (pid.empty() ? "" : " (pid " + pid + ")") + ": one daemon per --data");
     }
     throw StoreError(ErrorKind::kIo, "cannot lock " + file.string() + ": " + std::strerror(err));
   }

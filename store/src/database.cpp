@@ -1,5 +1,7 @@
 #include "olivia/store/database.hpp"
 
+#include "sql.hpp"
+
 #include <sqlite3.h>
 
 #include <cerrno>
@@ -27,7 +29,8 @@ namespace {
   // file system had no room, ENOSPC).
   sqlite3* const src = db ? db : errno_of;
   int os = src && (base == SQLITE_IOERR || base == SQLITE_FULL || base == SQLITE_CANTOPEN)
-               ? sqlite3_system_errno(src) : 0;
+               ? sqlite3_system_errno(src)
+               : 0;
   if (base == SQLITE_FULL && os == 0) os = ENOSPC;
   if (os != 0) msg += std::string(" (") + std::strerror(os) + ")";
   if (base == SQLITE_FULL || storage_full_errno(os)) throw StorageFullError(msg, os);
@@ -41,8 +44,12 @@ Statement::Statement(sqlite3* db, std::string_view sql) : db_(db) {
   int rc = sqlite3_prepare_v2(db, sql.data(), static_cast<int>(sql.size()), &stmt_, nullptr);
   if (rc != SQLITE_OK) fail(db, rc, "prepare");
 }
-Statement::~Statement() { sqlite3_finalize(stmt_); }
-Statement::Statement(Statement&& o) noexcept : db_(o.db_), stmt_(o.stmt_) { o.stmt_ = nullptr; }
+Statement::~Statement() {
+  sqlite3_finalize(stmt_);
+}
+Statement::Statement(Statement&& o) noexcept : db_(o.db_), stmt_(o.stmt_) {
+  o.stmt_ = nullptr;
+}
 
 Statement& Statement::bind(int i, std::int64_t v) {
   if (int rc = sqlite3_bind_int64(stmt_, i, v); rc != SQLITE_OK) fail(db_, rc, "bind");
@@ -82,8 +89,12 @@ void Statement::reset() {
   sqlite3_clear_bindings(stmt_);
 }
 
-std::int64_t Statement::col_int(int i) const { return sqlite3_column_int64(stmt_, i); }
-double Statement::col_double(int i) const { return sqlite3_column_double(stmt_, i); }
+std::int64_t Statement::col_int(int i) const {
+  return sqlite3_column_int64(stmt_, i);
+}
+double Statement::col_double(int i) const {
+  return sqlite3_column_double(stmt_, i);
+}
 std::string Statement::col_text(int i) const {
   auto* p = sqlite3_column_text(stmt_, i);
   return p ? std::string(reinterpret_cast<const char*>(p), sqlite3_column_bytes(stmt_, i)) : "";
@@ -92,7 +103,9 @@ std::string Statement::col_blob(int i) const {
   auto* p = sqlite3_column_blob(stmt_, i);
   return p ? std::string(static_cast<const char*>(p), sqlite3_column_bytes(stmt_, i)) : "";
 }
-bool Statement::col_is_null(int i) const { return sqlite3_column_type(stmt_, i) == SQLITE_NULL; }
+bool Statement::col_is_null(int i) const {
+  return sqlite3_column_type(stmt_, i) == SQLITE_NULL;
+}
 std::optional<std::int64_t> Statement::col_opt_int(int i) const {
   if (col_is_null(i)) return std::nullopt;
   return col_int(i);
@@ -105,8 +118,9 @@ std::optional<std::string> Statement::col_opt_text(int i) const {
 // ---- Connection ---------------------------------------------------------------
 
 Connection::Connection(const std::filesystem::path& file, bool read_only) {
-  const int flags = (read_only ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
-                    SQLITE_OPEN_NOMUTEX;
+  const int flags =
+      (read_only ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
+      SQLITE_OPEN_NOMUTEX;
   int rc = sqlite3_open_v2(file.c_str(), &db_, flags, nullptr);
   if (rc != SQLITE_OK) {
     std::string msg = "cannot open database " + file.string() + ": " +
@@ -136,7 +150,9 @@ Connection::Connection(const std::filesystem::path& file, bool read_only) {
   }
 }
 
-Connection::~Connection() { sqlite3_close(db_); }
+Connection::~Connection() {
+  sqlite3_close(db_);
+}
 
 void Connection::exec(std::string_view sql) {
   std::string s(sql);
@@ -149,8 +165,12 @@ void Connection::exec(std::string_view sql) {
   }
 }
 
-std::int64_t Connection::last_insert_rowid() const { return sqlite3_last_insert_rowid(db_); }
-int Connection::changes() const { return sqlite3_changes(db_); }
+std::int64_t Connection::last_insert_rowid() const {
+  return sqlite3_last_insert_rowid(db_);
+}
+int Connection::changes() const {
+  return sqlite3_changes(db_);
+}
 std::int64_t Connection::user_version() {
   auto st = prepare("PRAGMA user_version");
   st.step();
@@ -186,6 +206,11 @@ int migrate(Connection& conn, std::optional<int> target) {
   return current;
 }
 
+nlohmann::json parse_json_or_empty(const std::string& s) {
+  auto j = nlohmann::json::parse(s, nullptr, false);
+  return j.is_discarded() ? nlohmann::json::object() : j;
+}
+
 // ---- Database -----------------------------------------------------------------
 
 Database::Database(const std::filesystem::path& file, DatabaseOptions options)
@@ -207,35 +232,60 @@ Database::Database(const std::filesystem::path& file, DatabaseOptions options)
 
 Database::~Database() = default;
 
-Database::ReaderLease::~ReaderLease() {
-  if (!c_) return;
-  std::lock_guard lock(db_.readers_mu_);
-  if (static_cast<int>(db_.idle_readers_.size()) < db_.options_.readers) {
-    db_.idle_readers_.push_back(std::move(c_));
-  }
-}
-
-Database::ReaderLease Database::lease_reader() {
+std::unique_ptr<Connection> Database::take_reader() {
   {
     std::lock_guard lock(readers_mu_);
     if (!idle_readers_.empty()) {
       auto c = std::move(idle_readers_.back());
       idle_readers_.pop_back();
-      return ReaderLease(*this, std::move(c));
+      return c;
     }
   }
   auto c = std::make_unique<Connection>(file_, true);
   sqlite3_busy_timeout(c->raw(), options_.busy_timeout_ms);
-  return ReaderLease(*this, std::move(c));
+  return c;
 }
 
-void Database::begin_write() { writer_->exec("BEGIN IMMEDIATE"); }
+void Database::give_back_reader(std::unique_ptr<Connection> c) {
+  std::lock_guard lock(readers_mu_);
+  if (static_cast<int>(idle_readers_.size()) < options_.readers)
+    idle_readers_.push_back(std::move(c));
+}
 
-void Database::end_write(bool commit) {
-  if (commit) {
+void Database::run_read(const std::function<void(Reader&)>& body) {
+  std::unique_ptr<Connection> c = take_reader();
+  c->exec("BEGIN");
+  struct End {
+    Database& db;
+    std::unique_ptr<Connection>& c;
+    ~End() {
+      try {
+        c->exec("COMMIT");
+        db.give_back_reader(std::move(c));
+      } catch (...) {
+        // a connection that cannot end its transaction is dropped, not pooled
+      }
+    }
+  } end{*this, c};
+  Reader r(*c);
+  body(r);
+}
+
+void Database::run_write(const std::function<void(Writer&)>& body) {
+  std::lock_guard lock(write_mu_);
+  writer_->exec("BEGIN IMMEDIATE");
+  try {
+    Writer w(*writer_);
+    body(w);
     writer_->exec("COMMIT");
-  } else if (!sqlite3_get_autocommit(writer_->raw())) {
-    writer_->exec("ROLLBACK");
+  } catch (...) {
+    if (!sqlite3_get_autocommit(writer_->raw())) {
+      try {
+        writer_->exec("ROLLBACK");
+      } catch (...) {
+      }
+    }
+    throw;
   }
 }
 

@@ -1,6 +1,7 @@
 // The schema, as an append-only list of migrations. Never edit a released step:
 // add a new one. Each runs in one transaction that also sets PRAGMA user_version.
 #include "olivia/store/database.hpp"
+#include "sql.hpp"
 
 namespace olivia::store {
 
@@ -160,6 +161,8 @@ CREATE INDEX idempotency_by_principal ON idempotency_keys(principal, created_at)
   return list;
 }
 
-int latest_schema_version() { return migrations().back().version; }
+int latest_schema_version() {
+  return migrations().back().version;
+}
 
 }  // namespace olivia::store

@@ -11,6 +11,7 @@
 #include "daemon_helpers.hpp"
 #include "raw_socket.hpp"
 #include "server_fixture.hpp"
+#include "sql.hpp"  // counts read from the file, not through the code under test
 #include "olivia/server/auth.hpp"
 #include "olivia/store/records.hpp"
 
@@ -127,7 +128,7 @@ TEST(Attack, TokenNamesAreCheckedForEveryWriter) {
     EXPECT_THROW(TokenAuth::create(db, Role::kAdmin, bad), Error) << bad;
   }
   EXPECT_NO_THROW(TokenAuth::create(db, Role::kAdmin, "ops@site-1.a_b"));
-  EXPECT_EQ(db.read([](store::Connection& c) { return store::list_tokens(c, false); }).size(), 1u);
+  EXPECT_EQ(db.read([](store::Reader& c) { return store::list_tokens(c, false); }).size(), 1u);
 }
 
 // Step 3: params nested 50,000 deep killed the process (stack overflow in dump).
@@ -193,7 +194,7 @@ TEST(Attack, AVersionWithNonFiniteWeightsNeitherActivatesNorServes) {
   const auto dir = d.dir / "data" / "models" / "v0002";
   olivia::test::write_lite_model(dir, 99);
   poison_tensors(dir / "model.safetensors", "tpn.");
-  d.app->db().write([](store::Connection& c) {
+  d.app->db().write([](store::Writer& c) {
     store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "poisoned"}}, false, ""});
   });
   auto a = call(*d.app, "POST", "/v1/models/v0002/activate");
@@ -225,8 +226,9 @@ TEST(Attack, PlanOutputsWithNonFiniteNumbersAreDetected) {
 TEST(Attack, BankRebuildsDoNotQueueWithoutLimit) {
   Daemon d;
   auto pending = [&] {
-    return d.app->db().read([](store::Connection& c) {
-      auto st = c.prepare("SELECT COUNT(*) FROM jobs WHERE kind = 'rebuild_bank' AND state IN ('queued', 'running')");
+    return d.app->db().read([](store::Reader& r) {
+      auto st = store::sql(r).prepare(
+          "SELECT COUNT(*) FROM jobs WHERE kind = 'rebuild_bank' AND state IN ('queued', 'running')");
       st.step();
       return st.col_int(0);
     });
@@ -309,7 +311,7 @@ TEST(Attack, ACorruptActiveVersionAtStartUpFallsBackToItsParent) {
   olivia::test::write_lite_model(data / "models" / "v0002", 9);
   {
     store::Database db(data / "olivia.db");
-    db.write([](store::Connection& c) {
+    db.write([](store::Writer& c) {
       store::insert_model(c, {"v0001", "models/v0001", std::nullopt, {}, false, ""});
       store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {}, false, ""});
       store::set_active_model(c, "v0002");
@@ -324,7 +326,7 @@ TEST(Attack, ACorruptActiveVersionAtStartUpFallsBackToItsParent) {
   ASSERT_TRUE(app.model().get());
   EXPECT_EQ(app.model().get()->version, "v0001");
   EXPECT_EQ(call(app, "GET", "/readyz").status, 200);
-  auto active = app.db().read([](store::Connection& conn) { return store::active_model(conn); });
+  auto active = app.db().read([](store::Reader& conn) { return store::active_model(conn); });
   ASSERT_TRUE(active);
   EXPECT_EQ(active->version, "v0001");
   const auto audit = body_json(call(app, "GET", "/v1/audit"));

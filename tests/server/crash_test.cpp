@@ -25,6 +25,7 @@
 #include "daemon_helpers.hpp"
 #include "olivia/model/safetensors.hpp"
 #include "olivia/store/database.hpp"
+#include "sql.hpp"  // the test reads the file as an outside observer
 #include "process.hpp"
 
 #include <httplib.h>

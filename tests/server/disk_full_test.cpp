@@ -15,6 +15,7 @@
 
 #include "daemon_helpers.hpp"
 #include "olivia/server/app.hpp"
+#include "sql.hpp"  // the test writes the file directly, as an outside process would
 #include "olivia/store/database.hpp"
 
 namespace {

@@ -231,7 +231,7 @@ TEST(Handlers, ActivationSwapsAtomicallyAndRollsBack) {
   LocalApp l;
   // A second version registered by hand (as `olivia train` output would be).
   olivia::test::write_lite_model(l.dir / "data" / "models" / "v0002", 99);
-  l.app->db().write([](store::Connection& c) {
+  l.app->db().write([](store::Writer& c) {
     store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "hand"}}, false, ""});
   });
   auto held = l.app->model().get();  // an in-flight plan's reference

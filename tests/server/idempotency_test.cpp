@@ -3,6 +3,7 @@
 // refused; no key, no memory; keys per caller; errors not remembered; the memory
 // surviving a restart. Then the bounds (in progress, per-caller cap, window) against
 // the store directly.
+#include "sql.hpp"  // a reservation left behind, written as the stopped process had
 #include "olivia/server/idempotency.hpp"
 
 #include <gtest/gtest.h>
@@ -224,8 +225,8 @@ TEST(Idempotency, ASecondRequestWhileTheFirstRunsIsToldToWait) {
   EXPECT_EQ(later.body, outer.body);
   EXPECT_EQ(runs, 1);
   // A reservation left by a process that stopped mid-request is forgotten at start-up.
-  db.write([](store::Connection& c) {
-    c.exec("INSERT INTO idempotency_keys(principal, key, fingerprint, created_at) VALUES ('alice', 'gone', 'x', 1e12)");
+  db.write([](store::Writer& w) {
+    store::sql(w).exec("INSERT INTO idempotency_keys(principal, key, fingerprint, created_at) VALUES ('alice', 'gone', 'x', 1e12)");
   });
   forget_unfinished_idempotent_requests(db);
   auto retried = with_idempotency(db, keyed("gone", "{}"), kJobs, [&] { return Response::json({{"n", ++runs}}, 201); });

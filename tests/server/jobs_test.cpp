@@ -177,7 +177,7 @@ TEST(Jobs, NoJobIsLeftRunningAfterARestart) {
   {
     std::filesystem::create_directories(cfg.data_dir);
     store::Database db(std::filesystem::path(cfg.data_dir) / "olivia.db");
-    db.write([&](store::Connection& c) {
+    db.write([&](store::Writer& c) {
       // Left running by a process that died: one already on its last attempt (failed) ...
       failed = store::enqueue_job(c, "llu_update", json::object());
       store::claim_next_job(c, "oliviad:dead", 0.0, 30.0);

@@ -1,4 +1,4 @@
-// The fine-tuning jobs (server/src/llu.cpp) over the real server: an activation made
+// The fine-tuning jobs (server/src/job_llu_update.cpp, job_train.cpp) over the real server: an activation made
 // while an llu_update runs (an operator's rollback) wins over the update's result, which
 // is registered but not activated and says so; the daemon's fine-tuning settings are
 // the shared ones that `olivia eval --table2` measures.

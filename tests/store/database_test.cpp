@@ -1,5 +1,7 @@
 #include "olivia/store/database.hpp"
 
+#include "sql.hpp"
+
 #include <gtest/gtest.h>
 
 #include <thread>
@@ -15,7 +17,8 @@ TEST(Database, FreshFileIsMigratedToLatestInWalWithForeignKeys) {
   TempDir dir;
   Database db(dir / "olivia.db");
   EXPECT_EQ(db.schema_version(), latest_schema_version());
-  db.read([](Connection& c) {
+  db.read([](Reader& tx) {
+    Connection& c = sql(tx);
     auto mode = c.prepare("PRAGMA journal_mode");
     ASSERT_TRUE(mode.step());
     EXPECT_EQ(mode.col_text(0), "wal");
@@ -40,23 +43,31 @@ TEST(Database, UpgradeFromAnOlderSchemaKeepsRows) {
     old.target_version = 1;
     Database db(file, old);
     ASSERT_EQ(db.schema_version(), 1);
-    db.write([](Connection& c) {
+    db.write([](Writer& tx) {
+      Connection& c = sql(tx);
       c.prepare("INSERT INTO audit_log(actor, action, subject) VALUES ('t', 'test.upgrade', 'x')")
           .run();
     });
     // Version 2's tables do not exist yet.
-    EXPECT_THROW(db.read([](Connection& c) { return c.prepare("SELECT 1 FROM images"); }),
+    EXPECT_THROW(db.read([](Reader& tx) {
+      Connection& c = sql(tx);
+      return c.prepare("SELECT 1 FROM images");
+    }),
                  StoreError);
   }
   Database db(file);
   EXPECT_EQ(db.schema_version(), latest_schema_version());
-  auto n = db.read([](Connection& c) {
+  auto n = db.read([](Reader& tx) {
+    Connection& c = sql(tx);
     auto st = c.prepare("SELECT count(*) FROM audit_log WHERE action = 'test.upgrade'");
     st.step();
     return st.col_int(0);
   });
   EXPECT_EQ(n, 1);
-  db.read([](Connection& c) { return c.prepare("SELECT count(*) FROM images").step(); });
+  db.read([](Reader& tx) {
+    Connection& c = sql(tx);
+    return c.prepare("SELECT count(*) FROM images").step();
+  });
 }
 
 TEST(Database, RefusesADatabaseNewerThanTheBinary) {
@@ -64,7 +75,8 @@ TEST(Database, RefusesADatabaseNewerThanTheBinary) {
   const auto file = dir / "olivia.db";
   {
     Database db(file);
-    db.write([](Connection& c) {
+    db.write([](Writer& tx) {
+      Connection& c = sql(tx);
       c.exec("PRAGMA user_version = " + std::to_string(latest_schema_version() + 5));
     });
   }
@@ -92,12 +104,14 @@ TEST(Database, RefusesAFileThatIsNotADatabase) {
 TEST(Database, WriteRollsBackWhenTheCallbackThrows) {
   TempDir dir;
   Database db(dir / "olivia.db");
-  EXPECT_THROW(db.write([](Connection& c) {
+  EXPECT_THROW(db.write([](Writer& tx) {
+    Connection& c = sql(tx);
     c.prepare("INSERT INTO settings(key, value) VALUES ('a', '1')").run();
     throw std::runtime_error("boom");
   }),
                std::runtime_error);
-  auto n = db.read([](Connection& c) {
+  auto n = db.read([](Reader& tx) {
+    Connection& c = sql(tx);
     auto st = c.prepare("SELECT count(*) FROM settings");
     st.step();
     return st.col_int(0);
@@ -108,9 +122,11 @@ TEST(Database, WriteRollsBackWhenTheCallbackThrows) {
 TEST(Database, ForeignKeysAreEnforcedOnWrites) {
   TempDir dir;
   Database db(dir / "olivia.db");
-  EXPECT_THROW(db.write([](Connection& c) {
-    c.prepare("INSERT INTO captions(image_id, long_text, short_text, source, status) "
-              "VALUES (999, 'l', 's', 'operator:a', 'accepted')")
+  EXPECT_THROW(db.write([](Writer& tx) {
+    Connection& c = sql(tx);
+    c.prepare(
+         "INSERT INTO captions(image_id, long_text, short_text, source, status) "
+         "VALUES (999, 'l', 's', 'operator:a', 'accepted')")
         .run();
   }),
                StoreError);
@@ -123,7 +139,8 @@ TEST(Database, ConcurrentWritersAllCommit) {
   for (int t = 0; t < 4; ++t) {
     threads.emplace_back([&db, t] {
       for (int i = 0; i < 25; ++i) {
-        db.write([&](Connection& c) {
+        db.write([&](Writer& tx) {
+          Connection& c = sql(tx);
           c.prepare("INSERT INTO settings(key, value) VALUES (?1, 'v')")
               .bind(1, std::to_string(t) + "-" + std::to_string(i))
               .run();
@@ -132,7 +149,8 @@ TEST(Database, ConcurrentWritersAllCommit) {
     });
   }
   for (auto& th : threads) th.join();
-  auto n = db.read([](Connection& c) {
+  auto n = db.read([](Reader& tx) {
+    Connection& c = sql(tx);
     auto st = c.prepare("SELECT count(*) FROM settings");
     st.step();
     return st.col_int(0);

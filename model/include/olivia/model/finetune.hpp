@@ -7,7 +7,7 @@
 //         buffer batch, temperature frozen, full-batch steps; llu_update, with the
 //         retrieval evaluation and the quality gate the daemon applies before it
 //         ships an update.
-// The daemon's `llu_update` and `train` jobs (server/src/llu.cpp), `olivia train`
+// The daemon's `llu_update` and `train` jobs (server/src/job_llu_update.cpp, job_train.cpp), `olivia train`
 // stage 1 (client/cli/train_stages.cpp) and `olivia eval --table2`
 // (client/cli/cmd_tables.cpp) all call these functions with one FineTuneSettings, so
 // Table II's LLU row measures the update the daemon ships (DECISIONS.md, "One

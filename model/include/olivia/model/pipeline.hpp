@@ -167,6 +167,14 @@ struct ModelVersionFiles {
   std::vector<std::string> bank_captions;
 };
 void write_model_version(const std::filesystem::path& dir, const ModelVersionFiles& files);
+// Writes into the new directory `tmp` a child of the version in `parent` (a fine-tuned
+// one): the parent's files copied (config, merges, bank seeds, ...), model.safetensors
+// with the tensors of `replaced` in place of the parent's of the same names (the others,
+// tpn.* and tsm.*, copied unchanged), card.json = `card`, and the bank cache made anew
+// with the child's F_T; every file fsynced. The caller renames `tmp` into place (the
+// daemon names versions and checks conflicts with its store).
+void write_child_version(const std::filesystem::path& parent, const std::filesystem::path& tmp,
+                         const ParamList& replaced, const nlohmann::json& card);
 // Writes DIR/bank.safetensors: the embeddings of DIR/bank.jsonl with DIR's text encoder,
 // so that loading the version encodes no text (write_model_version does it).
 void write_bank_cache(const std::filesystem::path& dir);

@@ -18,6 +18,7 @@
 #include "olivia/server/config.hpp"
 #include "olivia/server/engine.hpp"
 #include "olivia/server/jobs.hpp"
+#include "olivia/server/llu_buffer.hpp"
 #include "olivia/server/teacher.hpp"
 #include "olivia/server/http_types.hpp"
 #include "olivia/server/metrics.hpp"
@@ -152,6 +153,22 @@ class App {
   void register_service_routes();
   void register_feature_routes();
   void register_job_handlers();
+  // Job bodies, one file each (job_rebuild_bank.cpp, job_llu_update.cpp, job_train.cpp;
+  // teacher_run is TeacherJob's, teacher.cpp).
+  nlohmann::json run_rebuild_bank(JobContext& ctx);
+  nlohmann::json run_llu_update(JobContext& ctx);
+  nlohmann::json run_train(JobContext& ctx);
+  // What the fine-tuning jobs share (finetune_commit.cpp): the version a job starts from
+  // and the audit mark commit_finetuned() compares with, read together under the swap
+  // lock (no activation can fall between them); then the commit of a gated result.
+  struct FinetuneStart {
+    std::shared_ptr<const ServingModel> parent;
+    std::int64_t audit_mark = 0;
+  };
+  FinetuneStart begin_finetune();
+  std::string commit_finetuned(JobContext& ctx, const FinetuneStart& from, model::ClipModel& clip,
+                               nlohmann::json& metrics, const std::vector<std::int64_t>& image_ids,
+                               const std::string& kind);
   std::filesystem::path resolve_model_dir(std::string& version, bool& from_store) const;
   // After the store's active version failed to load at start-up: its ancestors, then
   // the other versions newest first; the first that loads becomes active (audited).

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "olivia/model/error.hpp"
+#include "olivia/base/error.hpp"
 
 namespace olivia::server {
 

@@ -11,7 +11,8 @@
 #include <vector>
 
 #include "olivia/server/jobs.hpp"
-#include "olivia/store/records.hpp"
+#include "olivia/store/blobs.hpp"
+#include "olivia/store/database.hpp"
 
 namespace olivia::server {
 

@@ -1,6 +1,14 @@
 // olivia::store: the SQLite store. Every connection runs in WAL mode with
 // busy_timeout and foreign keys on; writes run in BEGIN IMMEDIATE transactions;
 // the schema is migrated by PRAGMA user_version, one transaction per step.
+//
+// SQL is private to store/: a transaction hands its body a Reader (db.read) or a
+// Writer (db.write), and only the typed operations of the per-table headers
+// (images.hpp, captions.hpp, jobs.hpp, models.hpp, bank.hpp, audit.hpp, tokens.hpp,
+// idempotency.hpp) accept them. Reading operations take a Reader&, writing ones a
+// Writer& (a Writer is a Reader), so a write inside db.read() does not compile.
+// Statements and connections live in store/src/sql.hpp, which only the store's own
+// sources and the tests (reading a database file as an outside observer) include.
 #pragma once
 
 #include <cstdint>
@@ -10,13 +18,11 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <string_view>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
-#include "olivia/model/error.hpp"
-
-struct sqlite3;
-struct sqlite3_stmt;
+#include "olivia/base/error.hpp"
 
 namespace olivia::store {
 
@@ -25,79 +31,42 @@ class StoreError : public Error {
   using Error::Error;
 };
 
-// One prepared statement. Bind parameters are 1-based, as in SQLite.
-class Statement {
+class Connection;
+class Database;
+
+// Lists are ordered by id; cursor = the last id of the previous page.
+struct Page {
+  int limit = 100;
+  std::optional<std::int64_t> cursor;
+};
+
+// A read transaction (one snapshot). Passed by db.read() to its body; valid only there.
+class Reader {
  public:
-  Statement(sqlite3* db, std::string_view sql);
-  ~Statement();
-  Statement(Statement&& o) noexcept;
-  Statement(const Statement&) = delete;
-  Statement& operator=(const Statement&) = delete;
-  Statement& operator=(Statement&&) = delete;
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
 
-  Statement& bind(int i, std::int64_t v);
-  Statement& bind(int i, int v) { return bind(i, static_cast<std::int64_t>(v)); }
-  Statement& bind(int i, double v);
-  Statement& bind(int i, std::string_view text);
-  Statement& bind(int i, const char* text) { return bind(i, std::string_view(text)); }
-  Statement& bind(int i, const std::string& text) { return bind(i, std::string_view(text)); }
-  Statement& bind_blob(int i, const void* data, std::size_t n);
-  Statement& bind_null(int i);
-  Statement& bind(int i, std::nullopt_t) { return bind_null(i); }
-  template <class T>
-  Statement& bind(int i, const std::optional<T>& v) {
-    return v ? bind(i, *v) : bind_null(i);
-  }
-
-  bool step();  // true while a row is available; false when done
-  void run();   // steps to completion, ignoring rows
-  void reset();
-
-  std::int64_t col_int(int i) const;
-  double col_double(int i) const;
-  std::string col_text(int i) const;
-  std::string col_blob(int i) const;
-  bool col_is_null(int i) const;
-  std::optional<std::int64_t> col_opt_int(int i) const;
-  std::optional<std::string> col_opt_text(int i) const;
+ protected:
+  explicit Reader(Connection& c) : c_(&c) {}
+  ~Reader() = default;
 
  private:
-  sqlite3* db_;
-  sqlite3_stmt* stmt_ = nullptr;
+  friend class Database;
+  friend Connection& sql(Reader& r);  // store/src/sql.hpp
+  Connection* c_;
 };
 
-// One SQLite connection with the project's settings.
-class Connection {
- public:
-  Connection(const std::filesystem::path& file, bool read_only);
-  ~Connection();
-  Connection(const Connection&) = delete;
-  Connection& operator=(const Connection&) = delete;
-
-  void exec(std::string_view sql);  // one or more statements, no rows
-  Statement prepare(std::string_view sql) { return Statement(db_, sql); }
-  std::int64_t last_insert_rowid() const;
-  int changes() const;
-  std::int64_t user_version();
-  sqlite3* raw() const { return db_; }
-
+// A write transaction (BEGIN IMMEDIATE ... COMMIT). Passed by db.write() to its body.
+class Writer : public Reader {
  private:
-  sqlite3* db_ = nullptr;
+  friend class Database;
+  using Reader::Reader;
 };
-
-// A schema migration: the SQL that takes user_version from `version - 1` to `version`.
-struct Migration {
-  int version;
-  const char* description;
-  const char* sql;
-};
-const std::vector<Migration>& migrations();
-int latest_schema_version();
 
 struct DatabaseOptions {
   int busy_timeout_ms = 5000;
-  int readers = 4;                 // pooled read-only connections
-  bool quick_check = true;         // PRAGMA quick_check at open
+  int readers = 4;                    // pooled read-only connections
+  bool quick_check = true;            // PRAGMA quick_check at open
   std::optional<int> target_version;  // migrate only up to this version (tests)
 };
 
@@ -126,22 +95,22 @@ class Database {
   Database(const Database&) = delete;
   Database& operator=(const Database&) = delete;
 
-  // Runs fn inside BEGIN IMMEDIATE ... COMMIT; rolls back if fn throws.
+  // Runs fn(Writer&) inside BEGIN IMMEDIATE ... COMMIT; rolls back if fn throws.
   template <class F>
-  auto write(F&& fn) -> decltype(fn(std::declval<Connection&>()));
-  // Runs fn on a read-only connection inside a read transaction (one snapshot).
+  auto write(F&& fn) -> std::invoke_result_t<F&, Writer&>;
+  // Runs fn(Reader&) on a read-only connection inside a read transaction (one snapshot).
   template <class F>
-  auto read(F&& fn) -> decltype(fn(std::declval<Connection&>()));
+  auto read(F&& fn) -> std::invoke_result_t<F&, Reader&>;
 
   int schema_version() const { return schema_version_; }
   const std::filesystem::path& file() const { return file_; }
   std::string integrity_check();  // "ok" or SQLite's report
 
  private:
-  class ReaderLease;
-  ReaderLease lease_reader();
-  void begin_write();
-  void end_write(bool commit);
+  void run_write(const std::function<void(Writer&)>& body);
+  void run_read(const std::function<void(Reader&)>& body);
+  std::unique_ptr<Connection> take_reader();
+  void give_back_reader(std::unique_ptr<Connection> c);
 
   std::filesystem::path file_;
   DatabaseOptions options_;
@@ -152,56 +121,28 @@ class Database {
   std::vector<std::unique_ptr<Connection>> idle_readers_;
 };
 
-class Database::ReaderLease {
- public:
-  ReaderLease(Database& db, std::unique_ptr<Connection> c) : db_(db), c_(std::move(c)) {}
-  ~ReaderLease();
-  ReaderLease(ReaderLease&&) = default;
-  Connection& operator*() { return *c_; }
-
- private:
-  Database& db_;
-  std::unique_ptr<Connection> c_;
-};
-
 template <class F>
-auto Database::write(F&& fn) -> decltype(fn(std::declval<Connection&>())) {
-  std::lock_guard lock(write_mu_);
-  begin_write();
-  try {
-    if constexpr (std::is_void_v<decltype(fn(*writer_))>) {
-      fn(*writer_);
-      end_write(true);
-    } else {
-      auto result = fn(*writer_);
-      end_write(true);
-      return result;
-    }
-  } catch (...) {
-    end_write(false);
-    throw;
+auto Database::write(F&& fn) -> std::invoke_result_t<F&, Writer&> {
+  using R = std::invoke_result_t<F&, Writer&>;
+  if constexpr (std::is_void_v<R>) {
+    run_write([&](Writer& w) { fn(w); });
+  } else {
+    std::optional<R> out;
+    run_write([&](Writer& w) { out.emplace(fn(w)); });
+    return std::move(*out);
   }
 }
 
 template <class F>
-auto Database::read(F&& fn) -> decltype(fn(std::declval<Connection&>())) {
-  auto lease = lease_reader();
-  Connection& c = *lease;
-  c.exec("BEGIN");
-  struct End {
-    Connection& c;
-    ~End() {
-      try {
-        c.exec("COMMIT");
-      } catch (...) {
-      }
-    }
-  } end{c};
-  return fn(c);
+auto Database::read(F&& fn) -> std::invoke_result_t<F&, Reader&> {
+  using R = std::invoke_result_t<F&, Reader&>;
+  if constexpr (std::is_void_v<R>) {
+    run_read([&](Reader& r) { fn(r); });
+  } else {
+    std::optional<R> out;
+    run_read([&](Reader& r) { out.emplace(fn(r)); });
+    return std::move(*out);
+  }
 }
-
-// Applies migrations to `conn` up to `target` (latest when nullopt). Returns the
-// resulting version. Exposed for the tests of upgrades.
-int migrate(Connection& conn, std::optional<int> target = std::nullopt);
 
 }  // namespace olivia::store
