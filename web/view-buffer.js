@@ -126,6 +126,12 @@ export async function render(main, param) {
     }
   }
 
+  // After an accept or a reject: on to the next image, unless the operator has moved
+  // elsewhere while the answer was on its way (their j/k or click wins over a late step).
+  function advanceFrom(id) {
+    if (selected === id) step(1);
+  }
+
   function step(delta) {
     if (!images.length) return;
     let i = images.findIndex((im) => im.id === selected);
@@ -193,7 +199,7 @@ export async function render(main, param) {
         }
         notify('ok', `Image #${image.id}: caption accepted.`);
         await refreshCard(image.id);
-        step(1);
+        advanceFrom(image.id);
       } catch (e) {
         showError(e, result);
       }
@@ -204,7 +210,7 @@ export async function render(main, param) {
         await sendJson('PATCH', `/v1/captions/${caption.id}`, { status: 'rejected' });
         notify('ok', `Image #${image.id}: caption rejected.`);
         await refreshCard(image.id);
-        step(1);
+        advanceFrom(image.id);
       } catch (e) {
         showError(e, result);
       }

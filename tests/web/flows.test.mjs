@@ -114,13 +114,28 @@ test('caption images in the editor: write, accept the teacher, edit, reject, wit
     assert.equal(caps[0].long, 'An empty hallway with a door open on the right.');
     assert.ok(caps[0].revision >= 2, `an edit keeps the revision (revision ${caps[0].revision})`);
 
-    // d: 'r' rejects; 'k' goes back.
+    // d: 'r' rejects; 'k' goes back. The reject's own step to the next image comes after
+    // it re-reads the image (held back here by 1.5 s, as a slow daemon would): the
+    // operator's 'k' in between wins, the late step does not undo it.
+    let releaseRefresh;
+    const refreshHeld = new Promise((resolve) => { releaseRefresh = resolve; });
+    const refreshed = page.waitForResponse((r) => r.url().endsWith(`/v1/images/${d}`) && r.request().method() === 'GET');
+    await page.route(`**/v1/images/${d}`, async (route) => {
+      if (route.request().method() === 'GET') await Promise.race([refreshHeld, new Promise((r) => setTimeout(r, 1500))]);
+      await route.continue();
+    });
     await page.keyboard.press('r');
     await page.waitForSelector('.msg-ok >> text=rejected');
     caps = await captionsOf(d);
     assert.equal(caps[0].status, 'rejected');
     await page.keyboard.press('k');
     await page.waitForSelector(`.editor[data-image-id="${c}"]`);
+    releaseRefresh();
+    await refreshed;  // the reject's re-read of d has its answer
+    await page.unroute(`**/v1/images/${d}`);
+    await page.waitForTimeout(300);
+    assert.equal(new URL(page.url()).hash, `#/buffer/${c}`, 'a late step after the reject did not undo the k');
+    assert.equal(await page.getAttribute('.editor', 'data-image-id'), String(c));
 
     // The grid's badges follow: a is captioned.
     await page.waitForSelector(`.card[data-id="${a}"] .badge-captioned`);
