@@ -9,16 +9,9 @@ namespace olivia::store {
 
 namespace {
 
-constexpr std::array<std::pair<CaptionStatus, const char*>, 3> kCaptionStatus{
-    {{CaptionStatus::kPending, "pending"},
-     {CaptionStatus::kAccepted, "accepted"},
-     {CaptionStatus::kRejected, "rejected"}}};
-
-CaptionStatus status_column(const Statement& st, int i) {
-  const std::string s = st.col_text(i);
-  if (auto v = parse_caption_status(s)) return *v;
-  throw StoreError(ErrorKind::kCorrupt, "captions.status: unknown value '" + s + "'");
-}
+constexpr NameTable<CaptionStatus, 3> kCaptionStatus{{{CaptionStatus::kPending, "pending"},
+                                                      {CaptionStatus::kAccepted, "accepted"},
+                                                      {CaptionStatus::kRejected, "rejected"}}};
 
 const char* kCaptionCols =
     "id, image_id, long_text, short_text, source, status, reviewer, revision, created_at, "
@@ -31,7 +24,7 @@ CaptionRecord caption_from(const Statement& st) {
   r.long_text = st.col_text(2);
   r.short_text = st.col_text(3);
   r.source = st.col_text(4);
-  r.status = status_column(st, 5);
+  r.status = state_column(st, 5, kCaptionStatus, "captions.status");
   r.reviewer = st.col_opt_text(6);
   r.revision = static_cast<int>(st.col_int(7));
   r.created_at = st.col_text(8);
@@ -69,15 +62,11 @@ std::vector<TrainingPair> pairs_from(Statement& st) {
 }  // namespace
 
 const char* to_string(CaptionStatus s) noexcept {
-  for (const auto& [k, name] : kCaptionStatus)
-    if (k == s) return name;
-  return "pending";
+  return name_in(kCaptionStatus, s);
 }
 
 std::optional<CaptionStatus> parse_caption_status(std::string_view s) noexcept {
-  for (const auto& [k, name] : kCaptionStatus)
-    if (s == name) return k;
-  return std::nullopt;
+  return parse_in(kCaptionStatus, s);
 }
 
 nlohmann::json CaptionRecord::to_json() const {
@@ -169,7 +158,8 @@ std::vector<CaptionRevision> caption_revisions(Reader& r, std::int64_t id) {
   std::vector<CaptionRevision> out;
   while (st.step()) {
     out.push_back({static_cast<int>(st.col_int(0)), st.col_text(1), st.col_text(2),
-                   status_column(st, 3), st.col_text(4), st.col_text(5)});
+                   state_column(st, 3, kCaptionStatus, "captions.status"), st.col_text(4),
+                   st.col_text(5)});
   }
   return out;
 }
@@ -206,11 +196,7 @@ std::vector<CaptionRecord> list_captions(Reader& r, const CaptionFilter& f, cons
       std::string("SELECT ") + kCaptionCols +
       " FROM captions WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR source = ?2)"
       " AND (?3 IS NULL OR image_id = ?3) AND id > ?4 ORDER BY id LIMIT ?5");
-  if (f.status) {
-    st.bind(1, to_string(*f.status));
-  } else {
-    st.bind_null(1);
-  }
+  st.bind(1, name_or_null(f.status));
   st.bind(2, f.source).bind(3, f.image_id).bind(4, p.cursor.value_or(0)).bind(5, p.limit);
   std::vector<CaptionRecord> out;
   while (st.step()) out.push_back(caption_from(st));

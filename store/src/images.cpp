@@ -9,17 +9,10 @@ namespace olivia::store {
 
 namespace {
 
-constexpr std::array<std::pair<ImageStatus, const char*>, 4> kImageStatus{
-    {{ImageStatus::kBuffered, "buffered"},
-     {ImageStatus::kCaptioned, "captioned"},
-     {ImageStatus::kTrained, "trained"},
-     {ImageStatus::kRejected, "rejected"}}};
-
-ImageStatus status_column(const Statement& st, int i) {
-  const std::string s = st.col_text(i);
-  if (auto v = parse_image_status(s)) return *v;
-  throw StoreError(ErrorKind::kCorrupt, "images.status: unknown value '" + s + "'");
-}
+constexpr NameTable<ImageStatus, 4> kImageStatus{{{ImageStatus::kBuffered, "buffered"},
+                                                  {ImageStatus::kCaptioned, "captioned"},
+                                                  {ImageStatus::kTrained, "trained"},
+                                                  {ImageStatus::kRejected, "rejected"}}};
 
 const char* kImageCols =
     "id, sha256, mime, width, height, bytes, robot_id, origin, status, created_at";
@@ -34,7 +27,7 @@ ImageRecord image_from(const Statement& st) {
   r.bytes = st.col_int(5);
   r.robot_id = st.col_opt_text(6);
   r.origin = st.col_text(7);
-  r.status = status_column(st, 8);
+  r.status = state_column(st, 8, kImageStatus, "images.status");
   r.created_at = st.col_text(9);
   return r;
 }
@@ -42,15 +35,11 @@ ImageRecord image_from(const Statement& st) {
 }  // namespace
 
 const char* to_string(ImageStatus s) noexcept {
-  for (const auto& [k, name] : kImageStatus)
-    if (k == s) return name;
-  return "buffered";
+  return name_in(kImageStatus, s);
 }
 
 std::optional<ImageStatus> parse_image_status(std::string_view s) noexcept {
-  for (const auto& [k, name] : kImageStatus)
-    if (s == name) return k;
-  return std::nullopt;
+  return parse_in(kImageStatus, s);
 }
 
 nlohmann::json ImageRecord::to_json() const {
@@ -107,11 +96,7 @@ std::vector<ImageRecord> list_images(Reader& r, const ImageFilter& f, const Page
       std::string("SELECT ") + kImageCols +
       " FROM images WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR robot_id = ?2)"
       " AND id > ?3 ORDER BY id LIMIT ?4");
-  if (f.status) {
-    st.bind(1, to_string(*f.status));
-  } else {
-    st.bind_null(1);
-  }
+  st.bind(1, name_or_null(f.status));
   st.bind(2, f.robot_id).bind(3, p.cursor.value_or(0)).bind(4, p.limit);
   std::vector<ImageRecord> out;
   while (st.step()) out.push_back(image_from(st));
@@ -134,11 +119,7 @@ void set_image_status(Writer& w, std::int64_t id, ImageStatus status) {
 
 std::int64_t count_images(Reader& r, std::optional<ImageStatus> status) {
   auto st = sql(r).prepare("SELECT COUNT(*) FROM images WHERE (?1 IS NULL OR status = ?1)");
-  if (status) {
-    st.bind(1, to_string(*status));
-  } else {
-    st.bind_null(1);
-  }
+  st.bind(1, name_or_null(status));
   st.step();
   return st.col_int(0);
 }

@@ -10,18 +10,11 @@ namespace olivia::store {
 
 namespace {
 
-constexpr std::array<std::pair<JobState, const char*>, 5> kJobState{
-    {{JobState::kQueued, "queued"},
-     {JobState::kRunning, "running"},
-     {JobState::kSucceeded, "succeeded"},
-     {JobState::kFailed, "failed"},
-     {JobState::kCancelled, "cancelled"}}};
-
-JobState state_column(const Statement& st, int i) {
-  const std::string s = st.col_text(i);
-  if (auto v = parse_job_state(s)) return *v;
-  throw StoreError(ErrorKind::kCorrupt, "jobs.state: unknown value '" + s + "'");
-}
+constexpr NameTable<JobState, 5> kJobState{{{JobState::kQueued, "queued"},
+                                            {JobState::kRunning, "running"},
+                                            {JobState::kSucceeded, "succeeded"},
+                                            {JobState::kFailed, "failed"},
+                                            {JobState::kCancelled, "cancelled"}}};
 
 const char* kJobCols =
     "id, kind, state, params, progress, step, loss, metrics, error, attempts, lease_owner, "
@@ -32,7 +25,7 @@ JobRecord job_from(const Statement& st) {
   JobRecord j;
   j.id = st.col_int(0);
   j.kind = st.col_text(1);
-  j.state = state_column(st, 2);
+  j.state = state_column(st, 2, kJobState, "jobs.state");
   j.params = parse_json_or_empty(st.col_text(3));
   j.progress = st.col_double(4);
   j.step = st.col_int(5);
@@ -53,15 +46,11 @@ JobRecord job_from(const Statement& st) {
 }  // namespace
 
 const char* to_string(JobState s) noexcept {
-  for (const auto& [k, name] : kJobState)
-    if (k == s) return name;
-  return "queued";
+  return name_in(kJobState, s);
 }
 
 std::optional<JobState> parse_job_state(std::string_view s) noexcept {
-  for (const auto& [k, name] : kJobState)
-    if (s == name) return k;
-  return std::nullopt;
+  return parse_in(kJobState, s);
 }
 
 bool valid_job_kind(const std::string& k) {
@@ -116,11 +105,7 @@ std::vector<JobRecord> list_jobs(Reader& r, const JobFilter& f, const Page& p) {
       std::string("SELECT ") + kJobCols +
       " FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR kind = ?2) AND id > ?3"
       " ORDER BY id LIMIT ?4");
-  if (f.state) {
-    st.bind(1, to_string(*f.state));
-  } else {
-    st.bind_null(1);
-  }
+  st.bind(1, name_or_null(f.state));
   st.bind(2, f.kind).bind(3, p.cursor.value_or(0)).bind(4, p.limit);
   std::vector<JobRecord> out;
   while (st.step()) out.push_back(job_from(st));
@@ -130,7 +115,7 @@ std::vector<JobRecord> list_jobs(Reader& r, const JobFilter& f, const Page& p) {
 std::vector<std::pair<JobState, std::int64_t>> count_jobs_by_state(Reader& r) {
   auto st = sql(r).prepare("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state");
   std::vector<std::pair<JobState, std::int64_t>> out;
-  while (st.step()) out.emplace_back(state_column(st, 0), st.col_int(1));
+  while (st.step()) out.emplace_back(state_column(st, 0, kJobState, "jobs.state"), st.col_int(1));
   return out;
 }
 

@@ -4,11 +4,13 @@
 // rest of the project goes through the typed operations and their Reader / Writer.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -99,6 +101,39 @@ std::vector<float> blob_to_floats(const std::string& b);
 
 // A JSON column; an empty object when the text does not parse.
 nlohmann::json parse_json_or_empty(const std::string& s);
+
+// A state enum's names, one table per enum (in its table's source file): to_string and
+// parse go through it, and so does every column and filter of that state.
+template <class E, std::size_t N>
+using NameTable = std::array<std::pair<E, const char*>, N>;
+
+template <class E, std::size_t N>
+const char* name_in(const NameTable<E, N>& t, E v) noexcept {
+  for (const auto& [k, name] : t)
+    if (k == v) return name;
+  return t[0].second;
+}
+
+template <class E, std::size_t N>
+std::optional<E> parse_in(const NameTable<E, N>& t, std::string_view s) noexcept {
+  for (const auto& [k, name] : t)
+    if (s == name) return k;
+  return std::nullopt;
+}
+
+// A state column: a value the code does not know is kCorrupt, not a silent default.
+template <class E, std::size_t N>
+E state_column(const Statement& st, int i, const NameTable<E, N>& t, const char* column) {
+  const std::string s = st.col_text(i);
+  if (auto v = parse_in(t, s)) return *v;
+  throw StoreError(ErrorKind::kCorrupt, std::string(column) + ": unknown value '" + s + "'");
+}
+
+// A filter on a state: its name, or NULL for "any" (binds as `?N IS NULL OR col = ?N`).
+template <class E>
+std::optional<std::string> name_or_null(const std::optional<E>& v) {
+  return v ? std::optional<std::string>(to_string(*v)) : std::nullopt;
+}
 
 // The connection under a transaction's Reader or Writer.
 inline Connection& sql(Reader& r) {
