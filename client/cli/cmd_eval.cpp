@@ -53,8 +53,15 @@ nlohmann::json to_json(const EpisodeMetrics& m) {
                       {"time_to_goal", m.time_to_goal}, {"path_length_ratio", m.path_length_ratio},
                       {"jerk", m.jerk},           {"psv_025", m.psv_025},
                       {"psv_050", m.psv_050},     {"min_gap", m.min_gap},
+                      {"min_obstacle_gap", m.min_obstacle_gap},
                       {"mse", m.mse},             {"hausdorff", m.hausdorff},
                       {"plans", m.plans}};
+  if (m.collision) {
+    j["collided_with"] = m.collided_with;
+    j["collision_time"] = m.collision_time;
+    j["collision_at"] = {m.collision_x, m.collision_y};
+    j["collision_route_s_d"] = {m.collision_s, m.collision_d};
+  }
   if (m.has_reference) {
     j["ade"] = m.ade;
     j["fde"] = m.fde;

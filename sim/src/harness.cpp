@@ -8,6 +8,7 @@
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/route.hpp"
 #include "olivia/sim/scenarios.hpp"
+#include "olivia/sim/social_force.hpp"
 
 namespace olivia::sim {
 
@@ -148,6 +149,7 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
   ExpertPlan expert_prev;
   bool have_prev = false;
   m.min_gap = std::numeric_limits<double>::infinity();
+  m.min_obstacle_gap = std::numeric_limits<double>::infinity();
   double t = 0;
   while (t < limit - 1e-9) {
     if (t >= next_plan - 1e-9) {
@@ -185,10 +187,24 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
       if (world.present(i)) gap = std::min(gap, robot_person_gap(now, people[i]));
     }
     m.min_gap = std::min(m.min_gap, gap);
+    if (!world.obstacles().empty()) {
+      m.min_obstacle_gap = std::min(
+          m.min_obstacle_gap, obstacle_distance(Vec2(now.pose.x, now.pose.y), world.obstacles()) - now.radius);
+    }
     psv25.add(gap, dt);
     psv50.add(gap, dt);
     if (observer) observer(world, plan);
-    if (gap < 0 || robot_hits_obstacle(now, world.obstacles())) {
+    const bool hit_person = gap < 0;
+    if (hit_person || robot_hits_obstacle(now, world.obstacles())) {
+      if (!m.collision) {
+        m.collided_with = hit_person ? "person" : "obstacle";
+        m.collision_time = t;
+        m.collision_x = now.pose.x;
+        m.collision_y = now.pose.y;
+        const RouteProjection at = project_on_route(world.info().route, Vec2(now.pose.x, now.pose.y));
+        m.collision_s = at.s;
+        m.collision_d = at.d;
+      }
       m.collision = true;
       if (config.stop_on_collision) break;
     }
@@ -204,6 +220,7 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
   m.psv_025 = psv25.seconds;
   m.psv_050 = psv50.seconds;
   if (!std::isfinite(m.min_gap)) m.min_gap = 99.0;  // no people in the scene
+  if (!std::isfinite(m.min_obstacle_gap)) m.min_obstacle_gap = 99.0;
   if (m.plans > 0) {
     m.mse = sum_mse / m.plans;
     m.hausdorff = sum_haus / m.plans;

@@ -58,6 +58,46 @@ TEST(Harness, RegistryAcceptsNewPlanners) {
   }
 }
 
+// Drives straight ahead at 0.8 m/s whatever the route does.
+class StraightAhead : public Planner {
+ public:
+  std::string name() const override { return "straight_ahead"; }
+  double rate_hz() const override { return 2.0; }
+  PlannerOutput plan(const World&) override {
+    PlannerOutput out;
+    for (int i = 1; i < static_cast<int>(out.trajectory.size()); ++i) out.trajectory[i] = {0.32 * i, 0, 0};
+    return out;
+  }
+};
+
+TEST(Harness, SaysWhatARobotCollidedWithAndWhere) {
+  // blind_corner turns after 5-7 m: straight ahead runs into the far wall there
+  // unless someone coming round the corner is hit first.
+  int walls = 0;
+  for (std::uint64_t seed = 0; seed < 6; ++seed) {
+    StraightAhead p;
+    const EpisodeMetrics m = run_episode("blind_corner", seed, p);
+    ASSERT_TRUE(m.collision) << seed;
+    ASSERT_TRUE(m.collided_with == "obstacle" || m.collided_with == "person") << m.collided_with;
+    EXPECT_GT(m.collision_time, 0);
+    if (m.collided_with == "obstacle") {
+      ++walls;
+      EXPECT_LE(m.min_obstacle_gap, 0.0) << seed;
+      EXPECT_GT(m.collision_s, 4.0) << seed;      // at or past the corner
+      EXPECT_LT(m.collision_s, 9.0) << seed;
+    } else {
+      EXPECT_LT(m.min_gap, 0.0) << seed;
+    }
+  }
+  EXPECT_GE(walls, 3);
+  auto expert = make_planner("expert");
+  const EpisodeMetrics e = run_episode("blind_corner", 0, *expert);
+  EXPECT_TRUE(e.success);
+  EXPECT_TRUE(e.collided_with.empty());
+  EXPECT_GT(e.min_obstacle_gap, 0.0);
+  EXPECT_LT(e.min_obstacle_gap, 1.5);  // a corridor: walls are always near
+}
+
 TEST(Harness, EveryBaselineRunsAnEpisode) {
   for (const auto& name : {"straight", "dwa_social", "cv_dwa", "social_force", "expert_blind"}) {
     auto p = make_planner(name);

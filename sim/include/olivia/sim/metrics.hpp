@@ -60,6 +60,10 @@ struct EpisodeMetrics {
   std::string planner;
   bool success = false;
   bool collision = false;
+  std::string collided_with;    // "person" or "obstacle" (a wall, a door, an object) when collision
+  double collision_time = 0;    // s into the episode of the (first) collision
+  double collision_x = 0, collision_y = 0;  // m, the robot's world position then
+  double collision_s = 0, collision_d = 0;  // m along the route and off it (left positive) then
   bool timeout = false;
   double time_to_goal = 0;      // s (the episode's duration when not reached)
   double path_length_ratio = 0; // travelled / straight start-to-goal distance along the route
@@ -67,6 +71,7 @@ struct EpisodeMetrics {
   double psv_025 = 0;           // s within 0.25 m
   double psv_050 = 0;           // s within 0.5 m
   double min_gap = 0;           // m, smallest robot-person edge gap seen (99 with no people)
+  double min_obstacle_gap = 0;  // m, smallest robot-obstacle edge gap seen (99 with no obstacles)
   double mse = 0;               // m^2, mean per-replan open-loop MSE vs the expert
   double hausdorff = 0;         // m, mean per-replan open-loop Hausdorff vs the expert
   int plans = 0;                // number of replans compared
