@@ -206,18 +206,15 @@ std::shared_ptr<const Pipeline> Pipeline::load(const std::filesystem::path& dir)
   if (static_cast<int>(tok.vocab_size()) > clip->config().vocab_size)
     throw ModelError(ErrorKind::kInvalidArgument, (dir / "merges.txt").string() +
                                                       ": vocabulary larger than token_embedding");
-  auto p = from_parts(std::move(clip), std::move(tok), std::move(tpn), std::move(tsm), cfg, {});
-  auto* mp = const_cast<Pipeline*>(p.get());  // still private to this function
-  mp->bank_ = load_or_build_bank(*p, dir, read_bank_file(dir / "bank.jsonl"), &mp->bank_from_cache_);
-  mp->dir_ = dir;
-  if (std::filesystem::exists(dir / "card.json")) mp->card_ = read_json(dir / "card.json");
+  auto p = assemble(std::move(clip), std::move(tok), std::move(tpn), std::move(tsm), cfg);
+  p->bank_ = load_or_build_bank(*p, dir, read_bank_file(dir / "bank.jsonl"), &p->bank_from_cache_);
+  p->dir_ = dir;
+  if (std::filesystem::exists(dir / "card.json")) p->card_ = read_json(dir / "card.json");
   return p;
 }
 
-std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipModel> clip,
-                                                     Tokenizer tokenizer, Tpn tpn, Tsm tsm,
-                                                     PipelineConfig config,
-                                                     std::vector<std::string> bank_captions) {
+std::shared_ptr<Pipeline> Pipeline::assemble(std::shared_ptr<const ClipModel> clip, Tokenizer tokenizer, Tpn tpn,
+                                             Tsm tsm, PipelineConfig config) {
   if (!clip) throw ModelError(ErrorKind::kInvalidArgument, "pipeline: no CLIP model");
   if (tpn.config().embed_dim != clip->config().embed_dim || tsm.config().embed_dim != clip->config().embed_dim)
     throw ModelError(ErrorKind::kInvalidArgument, "pipeline: TPN/TSM embed_dim differs from CLIP's");
@@ -229,7 +226,24 @@ std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipM
   config.image_size = p->clip_->config().image_resolution;
   p->config_ = config;
   p->bank_ = TextBank(p->clip_->config().embed_dim);
+  return p;
+}
+
+std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipModel> clip,
+                                                     Tokenizer tokenizer, Tpn tpn, Tsm tsm,
+                                                     PipelineConfig config,
+                                                     std::vector<std::string> bank_captions) {
+  auto p = assemble(std::move(clip), std::move(tokenizer), std::move(tpn), std::move(tsm), std::move(config));
   if (!bank_captions.empty()) p->bank_ = p->build_bank(bank_captions);
+  return p;
+}
+
+std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipModel> clip, Tokenizer tokenizer,
+                                                     Tpn tpn, Tsm tsm, PipelineConfig config, TextBank bank) {
+  auto p = assemble(std::move(clip), std::move(tokenizer), std::move(tpn), std::move(tsm), std::move(config));
+  if (bank.dim() != 0 && bank.dim() != p->clip_->config().embed_dim)
+    throw ModelError(ErrorKind::kInvalidArgument, "pipeline: the bank's width differs from CLIP's embed_dim");
+  if (bank.dim() != 0) p->bank_ = std::move(bank);
   return p;
 }
 
@@ -322,7 +336,7 @@ PlanResult Pipeline::plan(const PlanRequest& req) const {
     r.caption_index = hits[0].index;
     r.caption = bank.caption(static_cast<std::size_t>(hits[0].index));
     r.caption_similarity = hits[0].score;
-    e_t = bank.embedding(static_cast<std::size_t>(hits[0].index));
+    e_t = bank.value(static_cast<std::size_t>(hits[0].index));
   }
   if (config_.inputs.zero_text) e_t.setZero();
   r.timings.retrieve = ms_since(t);

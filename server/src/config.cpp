@@ -48,6 +48,18 @@ Option number(std::string flag, std::string env, std::string help, T ServerConfi
           }};
 }
 
+// A switch: on|off (also 1|0, true|false).
+Option on_off(std::string flag, std::string env, std::string help, bool ServerConfig::*field) {
+  return {{flag, env, "on|off", "", help},
+          [=](ServerConfig& c, const std::string& v) -> std::string {
+            if (v == "on" || v == "1" || v == "true") c.*field = true;
+            else if (v == "off" || v == "0" || v == "false") c.*field = false;
+            else return "'" + v + "' is not on or off";
+            return "";
+          },
+          [=](const ServerConfig& c) { return std::string(c.*field ? "on" : "off"); }};
+}
+
 Option text(std::string flag, std::string env, std::string metavar, std::string help,
             std::string ServerConfig::*field) {
   return {{flag, env, metavar, "", help},
@@ -99,16 +111,10 @@ const std::vector<Option>& options() {
                    for (const auto& h : c.allowed_hosts) out += (out.empty() ? "" : ",") + h;
                    return out;
                  }});
-    t.push_back({{"--check-host", "OLIVIA_CHECK_HOST", "on|off", "",
-                  "with tokens, refuse (421) a Host that is not the listen address or an --allowed-host, as "
-                  "a daemon without tokens always does; off suits a proxy that rewrites Host"},
-                 [](ServerConfig& c, const std::string& v) -> std::string {
-                   if (v == "on" || v == "1" || v == "true") c.check_host = true;
-                   else if (v == "off" || v == "0" || v == "false") c.check_host = false;
-                   else return "'" + v + "' is not on or off";
-                   return "";
-                 },
-                 [](const ServerConfig& c) { return std::string(c.check_host ? "on" : "off"); }});
+    t.push_back(on_off("--check-host", "OLIVIA_CHECK_HOST",
+                       "with tokens, refuse (421) a Host that is not the listen address or an --allowed-host, as "
+                       "a daemon without tokens always does; off suits a proxy that rewrites Host",
+                       &ServerConfig::check_host));
     t.push_back(text("--data", "OLIVIA_DATA", "DIR",
                      "data directory: SQLite store, image blobs, model versions", &ServerConfig::data_dir));
     t.push_back(text("--model", "OLIVIA_MODEL", "DIR",
@@ -183,28 +189,16 @@ const std::vector<Option>& options() {
     t.push_back(number("--plan-workers", "OLIVIA_PLAN_WORKERS",
                        "plans computing at once (the rest wait in the queue, first come first served); 0: one per core",
                        &ServerConfig::plan_workers, 0, 1024));
-    t.push_back({{"--plan-pin", "OLIVIA_PLAN_PIN", "on|off", "",
-                  "pin each computing plan to a CPU of its own (slot i of --plan-workers to the i-th CPU the "
-                  "daemon may use; not when there are more workers than CPUs); off on a host whose cores "
-                  "other work shares"},
-                 [](ServerConfig& c, const std::string& v) -> std::string {
-                   if (v == "on" || v == "1" || v == "true") c.plan_pin = true;
-                   else if (v == "off" || v == "0" || v == "false") c.plan_pin = false;
-                   else return "'" + v + "' is not on or off";
-                   return "";
-                 },
-                 [](const ServerConfig& c) { return std::string(c.plan_pin ? "on" : "off"); }});
-    t.push_back({{"--shield", "OLIVIA_SHIELD", "on|off", "",
-                  "the safety shield: a selected trajectory that passes within the robot's radius of a LiDAR "
-                  "point is replaced by the best-scored safe one, or the command is a stop (a request's "
-                  "\"shield\": false turns it off for that plan)"},
-                 [](ServerConfig& c, const std::string& v) -> std::string {
-                   if (v == "on" || v == "1" || v == "true") c.shield = true;
-                   else if (v == "off" || v == "0" || v == "false") c.shield = false;
-                   else return "'" + v + "' is not on or off";
-                   return "";
-                 },
-                 [](const ServerConfig& c) { return std::string(c.shield ? "on" : "off"); }});
+    t.push_back(on_off("--plan-pin", "OLIVIA_PLAN_PIN",
+                       "pin each computing plan to a CPU of its own (slot i of --plan-workers to the i-th CPU the "
+                       "daemon may use; not when there are more workers than CPUs); off on a host whose cores "
+                       "other work shares",
+                       &ServerConfig::plan_pin));
+    t.push_back(on_off("--shield", "OLIVIA_SHIELD",
+                       "the safety shield: a selected trajectory that passes within the robot's radius of a LiDAR "
+                       "point is replaced by the best-scored safe one, or the command is a stop (a request's "
+                       "\"shield\": false turns it off for that plan)",
+                       &ServerConfig::shield));
     t.push_back(number("--keep-alive", "OLIVIA_KEEP_ALIVE",
                        "seconds an idle keep-alive connection stays open (it holds no worker)",
                        &ServerConfig::keep_alive_seconds, 0, 3600));
@@ -234,6 +228,10 @@ const std::vector<Option>& options() {
                        &ServerConfig::llu_steps, 1, 100000));
     t.push_back(number("--llu-lr", "OLIVIA_LLU_LR", "AdamW learning rate of llu_update",
                        &ServerConfig::llu_lr, 0.0, 1.0));
+    t.push_back(on_off("--llu-text-only", "OLIVIA_LLU_TEXT_ONLY",
+                       "llu_update fine-tunes the text encoder F_T only; the image encoder, whose E_I the "
+                       "frozen TPN consumes, stays as it was",
+                       &ServerConfig::llu_text_only));
     t.push_back(number("--llu-probe-drop", "OLIVIA_LLU_PROBE_DROP",
                        "llu_update gate: largest allowed drop of the probe set's top-1 retrieval (0..1)",
                        &ServerConfig::llu_probe_drop, 0.0, 1.0));

@@ -109,11 +109,15 @@ class Pipeline {
   // malformed file / tensor.
   static std::shared_ptr<const Pipeline> load(const std::filesystem::path& dir);
   // From parts already in memory (training, evaluation). The bank's captions are
-  // embedded with `clip` unless `bank` is given.
+  // embedded with `clip`; the second form takes a bank already built (its keys and
+  // values as they are).
   static std::shared_ptr<const Pipeline> from_parts(std::shared_ptr<const ClipModel> clip,
                                                     Tokenizer tokenizer, Tpn tpn, Tsm tsm,
                                                     PipelineConfig config,
                                                     std::vector<std::string> bank_captions);
+  static std::shared_ptr<const Pipeline> from_parts(std::shared_ptr<const ClipModel> clip,
+                                                    Tokenizer tokenizer, Tpn tpn, Tsm tsm,
+                                                    PipelineConfig config, TextBank bank);
 
   PlanResult plan(const PlanRequest& request) const;
 
@@ -140,6 +144,9 @@ class Pipeline {
 
  private:
   Pipeline() = default;
+  // The parts checked and put together, the bank empty.
+  static std::shared_ptr<Pipeline> assemble(std::shared_ptr<const ClipModel> clip, Tokenizer tokenizer, Tpn tpn,
+                                            Tsm tsm, PipelineConfig config);
   std::shared_ptr<const ClipModel> clip_;
   Tokenizer tokenizer_{std::vector<BpeMerge>{}};
   Tpn tpn_;
