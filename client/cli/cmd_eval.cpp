@@ -281,7 +281,7 @@ int run(EvalArgs a, const CLI::App* sub) {
     a.tables.jobs = a.jobs;
     return run_tables(a.tables);
   }
-  for (const char* flag : {"--ablation", "--zeroed-ablations", "--held-out", "--buffer", "--llu-steps", "--llu-lr", "--llu-text-only"})
+  for (const char* flag : {"--ablation", "--zeroed-ablations", "--held-out", "--buffer", "--llu-steps", "--llu-lr"})
     if (sub->get_option(flag)->count() > 0) usage_error(std::string(flag) + " needs --table1 or --table2");
   if (!a.seeds.empty()) {
     const SeedRange r = parse_seed_range(a.seeds);

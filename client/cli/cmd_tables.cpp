@@ -163,13 +163,7 @@ std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, cons
             << before.loss << " -> " << after.loss << ", top-1 " << before.top1 << " -> " << after.top1 << "\n";
   std::vector<std::string> bank = p.bank().captions();
   bank.insert(bank.end(), b.captions.begin(), b.captions.end());
-  if (!a.llu.llu_text_only) return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
-  // Text only: D_T is searched with the updated F_T's embeddings and hands the frozen TSM
-  // the embeddings of the F_T it was trained with (the parent's).
-  auto updated = model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
-  model::TextBank kv = updated->bank();
-  kv.set_values(p.build_bank(bank).embeddings());
-  return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), std::move(kv));
+  return model::Pipeline::from_parts(clip, p.tokenizer(), p.tpn(), p.tsm(), p.config(), bank);
 }
 
 // The full model with one input zeroed at inference (an ablation that is not retrained).
@@ -260,9 +254,6 @@ void add_tables_options(CLI::App* app, TablesArgs& a, bool shared) {
                   "full-batch LLU steps (oliviad --llu-steps; --llu-epochs is the old name)")
       ->check(CLI::Range(0, 1000000))
       ->type_name("N")
-      ->group(group);
-  app->add_flag("--llu-text-only", a.llu.llu_text_only,
-                "the LLU updates F_T only, F_I (the frozen TPN's E_I) stays (oliviad --llu-text-only)")
       ->group(group);
   app->add_option("--llu-lr", a.llu.lr, "LLU learning rate (oliviad --llu-lr)")->check(at_least(0))->type_name("LR")->group(group);
 }

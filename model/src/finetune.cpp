@@ -108,22 +108,18 @@ LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTu
     ~Freeze() { p.requires_grad = was; }
   } freeze{clip.logit_scale, clip.logit_scale.requires_grad};
   clip.logit_scale.requires_grad = false;
-  ParamList ps;
-  if (s.llu_text_only) clip.text.parameters(ps);  // the optimiser and the clip see F_T only
-  else ps = clip.parameters();
+  const ParamList ps = clip.parameters();
   const float logit_scale = clip.logit_scale.value(0, 0);
-  // Text only: F_I does not move, its embeddings of the batch are computed once.
-  const Mat fixed_img = s.llu_text_only ? clip.visual.encode(batch.images, batch.n) : Mat();
   AdamW opt(s.adamw());
   LluResult res;
   for (int step = 1; step <= s.llu_steps; ++step) {
     zero_grads(ps);
     ImageEncoder::Cache ic;
     TextEncoder::Cache tc;
-    const Mat img = s.llu_text_only ? fixed_img : clip.visual.forward(batch.images, batch.n, &ic);  // (N, D)
+    const Mat img = clip.visual.forward(batch.images, batch.n, &ic);  // (N, D)
     const Mat txt = clip.text.forward(batch.long_tokens, &tc);        // (N, D)
     const SitLossResult r = sit_loss(img, txt, logit_scale, true);     // Eq. 4, mean over the batch
-    if (!s.llu_text_only) clip.visual.backward(r.d_image, ic);
+    clip.visual.backward(r.d_image, ic);
     clip.text.backward(r.d_text, tc);
     clip_grad_norm(ps, s.max_grad_norm);
     opt.step(ps);

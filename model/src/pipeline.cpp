@@ -238,15 +238,6 @@ std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipM
   return p;
 }
 
-std::shared_ptr<const Pipeline> Pipeline::from_parts(std::shared_ptr<const ClipModel> clip, Tokenizer tokenizer,
-                                                     Tpn tpn, Tsm tsm, PipelineConfig config, TextBank bank) {
-  auto p = assemble(std::move(clip), std::move(tokenizer), std::move(tpn), std::move(tsm), std::move(config));
-  if (bank.dim() != 0 && bank.dim() != p->clip_->config().embed_dim)
-    throw ModelError(ErrorKind::kInvalidArgument, "pipeline: the bank's width differs from CLIP's embed_dim");
-  if (bank.dim() != 0) p->bank_ = std::move(bank);
-  return p;
-}
-
 PreprocessConfig Pipeline::preprocess_config() const {
   PreprocessConfig c;
   c.image_size = config_.image_size;
@@ -336,7 +327,7 @@ PlanResult Pipeline::plan(const PlanRequest& req) const {
     r.caption_index = hits[0].index;
     r.caption = bank.caption(static_cast<std::size_t>(hits[0].index));
     r.caption_similarity = hits[0].score;
-    e_t = bank.value(static_cast<std::size_t>(hits[0].index));
+    e_t = bank.embedding(static_cast<std::size_t>(hits[0].index));
   }
   if (config_.inputs.zero_text) e_t.setZero();
   r.timings.retrieve = ms_since(t);

@@ -17,7 +17,6 @@ RowVec normalised(const RowVec& e) {
 }  // namespace
 
 void TextBank::add(std::string caption, const RowVec& embedding) {
-  if (has_values()) throw ModelError(ErrorKind::kInvalidArgument, "text bank: add before set_values");
   if (dim_ == 0) dim_ = static_cast<int>(embedding.size());
   if (embedding.size() != dim_)
     throw ModelError(ErrorKind::kInvalidArgument, "text bank: embedding width " +
@@ -30,7 +29,6 @@ void TextBank::add(std::string caption, const RowVec& embedding) {
 }
 
 void TextBank::add_all(const std::vector<std::string>& captions, const Mat& embeddings) {
-  if (has_values()) throw ModelError(ErrorKind::kInvalidArgument, "text bank: add before set_values");
   if (static_cast<Eigen::Index>(captions.size()) != embeddings.rows())
     throw ModelError(ErrorKind::kInvalidArgument, "text bank: captions and embeddings differ in count");
   if (dim_ == 0 && embeddings.rows() > 0) dim_ = static_cast<int>(embeddings.cols());
@@ -42,24 +40,6 @@ void TextBank::add_all(const std::vector<std::string>& captions, const Mat& embe
   rows << rows_, add;
   rows_ = std::move(rows);
   captions_.insert(captions_.end(), captions.begin(), captions.end());
-}
-
-void TextBank::set_values(const Mat& values) {
-  if (values.rows() == 0) {
-    values_ = Mat();
-    return;
-  }
-  if (values.rows() != rows_.rows() || values.cols() != dim_)
-    throw ModelError(ErrorKind::kInvalidArgument, "text bank: values must be one row per caption of width " +
-                                                      std::to_string(dim_));
-  Mat v(values.rows(), dim_);
-  for (Eigen::Index i = 0; i < values.rows(); ++i) v.row(i) = normalised(values.row(i));
-  values_ = std::move(v);
-}
-
-RowVec TextBank::value(std::size_t i) const {
-  if (i >= captions_.size()) throw ModelError(ErrorKind::kInvalidArgument, "text bank: index out of range");
-  return values().row(static_cast<Eigen::Index>(i));
 }
 
 RowVec TextBank::embedding(std::size_t i) const {

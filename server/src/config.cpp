@@ -228,10 +228,6 @@ const std::vector<Option>& options() {
                        &ServerConfig::llu_steps, 1, 100000));
     t.push_back(number("--llu-lr", "OLIVIA_LLU_LR", "AdamW learning rate of llu_update",
                        &ServerConfig::llu_lr, 0.0, 1.0));
-    t.push_back(on_off("--llu-text-only", "OLIVIA_LLU_TEXT_ONLY",
-                       "llu_update fine-tunes the text encoder F_T only; the image encoder, whose E_I the "
-                       "frozen TPN consumes, stays as it was",
-                       &ServerConfig::llu_text_only));
     t.push_back(number("--llu-probe-drop", "OLIVIA_LLU_PROBE_DROP",
                        "llu_update gate: largest allowed drop of the probe set's top-1 retrieval (0..1)",
                        &ServerConfig::llu_probe_drop, 0.0, 1.0));

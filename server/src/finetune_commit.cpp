@@ -50,7 +50,6 @@ model::FineTuneSettings job_settings(const ServerConfig& config, const nlohmann:
   model::FineTuneSettings s;
   s.lr = static_cast<float>(params.value("lr", config.llu_lr));
   s.llu_steps = params.value("steps", config.llu_steps);
-  s.llu_text_only = params.value("text_only", config.llu_text_only);
   s.max_probe_drop = config.llu_probe_drop;
   return s;
 }

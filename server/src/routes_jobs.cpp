@@ -36,7 +36,6 @@ Response create_job(App& app, Request& req) {
   }
   if (kind == "llu_update") {
     if (field(params, "steps")) int_field(params, "steps", "params.steps", true, 1, 100000);
-    if (field(params, "text_only")) bool_field(params, "text_only", "params.text_only", false);
     if (field(params, "lr")) {
       const double lr = num_field(params, "lr", "params.lr", true);
       if (lr < 0 || lr > 1) bad_request("params.lr: outside [0, 1]");

@@ -92,27 +92,6 @@ TEST(LluUpdate, LowersTheEq4LossOnItsBatchAndKeepsTheTemperature) {
   EXPECT_TRUE(clip->logit_scale.requires_grad);  // and given back
 }
 
-TEST(LluUpdate, TextOnlyLeavesTheImageEncoderAndLowersTheLoss) {
-  auto clip = om::ClipModel::random(tiny(), 3);
-  const auto batch = pairs(6, 2);
-  const auto before = om::evaluate_retrieval(*clip, batch);
-  const Mat images_before = clip->embed_images(batch.images, batch.n);
-  const Mat proj_before = values_of(*clip, "visual.proj");
-  const Mat text_proj_before = values_of(*clip, "text_projection");
-  om::FineTuneSettings s;
-  s.lr = 3e-3f;
-  s.llu_steps = 8;
-  s.llu_text_only = true;
-  const auto r = om::llu_update(*clip, batch, s);
-  EXPECT_EQ(r.steps, 8);
-  EXPECT_NEAR(r.loss_first, before.loss, 1e-5);
-  const auto after = om::evaluate_retrieval(*clip, batch);
-  EXPECT_LT(after.loss, before.loss - 1e-3) << before.loss << " -> " << after.loss;
-  EXPECT_EQ(values_of(*clip, "visual.proj"), proj_before);       // F_I exactly as it was
-  EXPECT_EQ(clip->embed_images(batch.images, batch.n), images_before);
-  EXPECT_GT((values_of(*clip, "text_projection") - text_proj_before).norm(), 0.0f);  // F_T moved
-}
-
 TEST(LluUpdate, AStopFromTheCallbackEndsTheUpdateAndUnfreezesTheTemperature) {
   auto clip = om::ClipModel::random(tiny(), 4);
   om::FineTuneSettings s;

@@ -36,8 +36,6 @@ struct FineTuneSettings {
   float weight_decay = 0.0f;      // AdamW decoupled decay, per step p -= lr * wd * p (0: none)
   double max_grad_norm = 1.0;     // the global L2 norm of all grads is clipped to this before each step
   int llu_steps = 30;             // Eq. 4: full-batch optimiser steps of one LLU (i_t of the paper)
-  bool llu_text_only = false;     // Eq. 4 on F_T alone: F_I (and so the E_I the frozen TPN
-                                  // consumes) stays as it was; DECISIONS.md "The LLU and the frozen TPN"
   float label_smoothing = 0.1f;   // Eq. 3: CE label smoothing (Long-CLIP's 0.1); Eq. 4 has none
   int pca_components = 32;        // Eq. 3: k of PCE; identity on a minibatch of <= k + 1 rows
   float max_logit_scale = std::log(100.0f);  // Eq. 3: logit_scale (log 1/temperature) clamped to
@@ -90,7 +88,7 @@ struct LluResult {
 
 // One LLU: s.llu_steps full-batch AdamW steps (s.adamw()) of the mean SIT loss (Eq. 4)
 // on F_I and F_T over `batch` (N >= 2), logit_scale frozen (its requires_grad is
-// restored afterwards); with s.llu_text_only on F_T alone (F_I untouched). on_step(step, loss) runs after every step (1-based) and may
+// restored afterwards). on_step(step, loss) runs after every step (1-based) and may
 // throw to stop.
 LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTuneSettings& s,
                      const std::function<void(int step, double loss)>& on_step = {});

@@ -109,15 +109,11 @@ class Pipeline {
   // malformed file / tensor.
   static std::shared_ptr<const Pipeline> load(const std::filesystem::path& dir);
   // From parts already in memory (training, evaluation). The bank's captions are
-  // embedded with `clip`; the second form takes a bank already built (its keys and
-  // values as they are).
+  // embedded with `clip`.
   static std::shared_ptr<const Pipeline> from_parts(std::shared_ptr<const ClipModel> clip,
                                                     Tokenizer tokenizer, Tpn tpn, Tsm tsm,
                                                     PipelineConfig config,
                                                     std::vector<std::string> bank_captions);
-  static std::shared_ptr<const Pipeline> from_parts(std::shared_ptr<const ClipModel> clip,
-                                                    Tokenizer tokenizer, Tpn tpn, Tsm tsm,
-                                                    PipelineConfig config, TextBank bank);
 
   PlanResult plan(const PlanRequest& request) const;
 

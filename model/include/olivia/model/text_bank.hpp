@@ -40,20 +40,10 @@ class TextBank {
   RowVec embedding(std::size_t i) const;  // (1, D), normalised
   const Mat& embeddings() const { return rows_; }  // (N, D)
 
-  // What row i hands on as E_T may differ from the key top_k searches: after a
-  // text-only LLU the keys are the updated F_T's embeddings and the values those of
-  // the F_T the frozen TSM was trained with (DECISIONS.md "The LLU and the frozen TSM").
-  // `values` (N, D) for the bank's N rows, normalised here; an empty Mat: values = keys.
-  void set_values(const Mat& values);
-  RowVec value(std::size_t i) const;  // (1, D)
-  bool has_values() const { return values_.rows() > 0; }
-  const Mat& values() const { return has_values() ? values_ : rows_; }
-
  private:
   int dim_ = 0;
   std::vector<std::string> captions_;
   Mat rows_;
-  Mat values_;  // empty, or (N, D)
 };
 
 }  // namespace olivia::model

@@ -63,7 +63,6 @@ struct ServerConfig {
   std::string bank_seed;         // file of seed captions (dataset manifest.jsonl, bank.jsonl or text)
   int llu_steps = 30;            // optimiser steps of one llu_update (Eq. 4 on the batch)
   double llu_lr = 1e-5;          // AdamW learning rate of llu_update
-  bool llu_text_only = false;    // llu_update fine-tunes F_T only (model::FineTuneSettings)
   double llu_probe_drop = 0.05;  // gate: largest allowed drop of probe-set top-1 retrieval
   int buffer_queue = 256;        // frames waiting to enter the LLU buffer; past it they are dropped
   int job_lease_seconds = 30;    // a running job's lease; renewed at each step
