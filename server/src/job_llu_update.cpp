@@ -50,8 +50,10 @@ nlohmann::json App::run_llu_update(JobContext& ctx) {
   const model::FineTuneSettings settings = job_settings(config_, params);
   const int steps = settings.llu_steps;
   double loss = 0;
+  nlohmann::json loss_curve = nlohmann::json::array();  // [step, loss] of every step: the console's chart
   model::llu_update(*clip, batch.pairs, settings, [&](int step, double step_loss) {
     loss = step_loss;
+    loss_curve.push_back({step, step_loss});
     ctx.step(0.05 + 0.75 * step / steps, step, loss);
   });
   const model::RetrievalScore after_batch = model::evaluate_retrieval(*clip, batch.pairs);
@@ -71,6 +73,7 @@ nlohmann::json App::run_llu_update(JobContext& ctx) {
                               {"top1_after", after_probe.top1},
                               {"max_drop", settings.max_probe_drop}}},
                             {"steps", steps},
+                            {"loss_curve", loss_curve},
                             {"lr", settings.lr},
                             {"gate_passed", gate.passed()}};
   if (!gate.passed()) {

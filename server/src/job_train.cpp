@@ -53,11 +53,13 @@ nlohmann::json App::run_train(JobContext& ctx) {
   const std::int64_t total = static_cast<std::int64_t>(per_epoch) * epochs;
   std::int64_t step = 0;
   double loss = 0;
+  nlohmann::json loss_curve = nlohmann::json::array();  // [step, minibatch loss]: the console's chart
   for (int e = 0; e < epochs; ++e) {
     std::shuffle(order.begin(), order.end(), rng);
     model::sc_clip_epoch(*clip, opt, train.pairs, order, bs, settings, [&](double step_loss) {
       loss = step_loss;
       ++step;
+      loss_curve.push_back({step, step_loss});
       ctx.step(0.05 + 0.75 * static_cast<double>(step) / static_cast<double>(total), step, loss);
     });
   }
@@ -70,6 +72,7 @@ nlohmann::json App::run_train(JobContext& ctx) {
                               {"batch", bs},
                               {"steps", step},
                               {"loss_last", loss}}},
+                            {"loss_curve", loss_curve},
                             {"held_out",
                              {{"images", probe.n()},
                               {"top1_before", before.top1},

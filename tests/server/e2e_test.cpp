@@ -119,6 +119,11 @@ TEST(EndToEnd, LifelongLoopWithHotSwapAndRestart) {
     EXPECT_EQ(job["metrics"]["batch"]["images"], 50);
     EXPECT_LT(job["metrics"]["batch"]["loss_after"].get<double>(), job["metrics"]["batch"]["loss_before"].get<double>());
     EXPECT_EQ(job["metrics"]["model_version"], "v0002");
+    // Every step's loss, however fast the job ran (the console draws the curve from it).
+    const json& curve = job["metrics"]["loss_curve"];
+    ASSERT_TRUE(curve.is_array()) << job["metrics"].dump();
+    ASSERT_EQ(curve.size(), job["metrics"]["steps"].get<std::size_t>());
+    for (std::size_t i = 0; i < curve.size(); ++i) EXPECT_EQ(curve[i][0], static_cast<int>(i) + 1);
 
     auto m = get_json(c, "/v1/models");
     ASSERT_EQ(m["models"].size(), 2u);

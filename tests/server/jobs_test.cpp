@@ -86,6 +86,7 @@ TEST(Jobs, TrainJobRedistilsOnEveryCuratedImage) {
   if (done["state"] == "succeeded") {
     EXPECT_EQ(done["metrics"]["train"]["images"], 10);
     EXPECT_EQ(done["metrics"]["held_out"]["images"], 2);
+    EXPECT_EQ(done["metrics"]["loss_curve"].size(), 6u);  // one [step, loss] per minibatch step
     EXPECT_LT(done["metrics"]["held_out"]["loss_after"].get<double>(), done["metrics"]["held_out"]["loss_before"].get<double>());
     EXPECT_EQ(active_version, "v0002");
     const json trained = json::parse(c.Get("/v1/images?status=trained")->body);
