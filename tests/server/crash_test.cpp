@@ -528,9 +528,10 @@ TEST(CrashSafety, KillWhileLluUpdateRuns) {
   constexpr int kTrials = 8, kBatch = 4;
   olivia::test::TempDir models, tmp;
   const fs::path data = tmp / "var";
-  // A small |B| and enough steps that the job runs for a few seconds.
+  // A small |B| and enough steps that the job runs for a few seconds, longer than the
+  // latest kill (1.5 s), on a fast machine too (40 steps took 1.1 s on a 2026 EPYC core).
   const std::vector<std::string> flags = {
-      "--llu-batch", std::to_string(kBatch), "--llu-steps", "40", "--llu-lr",
+      "--llu-batch", std::to_string(kBatch), "--llu-steps", "120", "--llu-lr",
       "3e-4",        "--llu-dedup",          "1.0"};
   auto d = first_start(data, lite_model(models), flags);
   ASSERT_TRUE(d);
