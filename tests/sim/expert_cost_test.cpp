@@ -65,9 +65,11 @@ TEST(ExpertCost, ObstaclesRejectTheWallAndGradeTheApproach) {
   const double rr = f.world.scene().robot.radius;
   EXPECT_EQ(critic_obstacles(f.at(1, 0), f.ctx), 0.0);  // 2 m from the wall
   const double near = critic_obstacles(f.at(1, 2 - rr - 0.2), f.ctx);  // 0.2 m edge to wall
-  EXPECT_NEAR(near, f.cfg.weights.obstacle_near * (0.4 - 0.2) / 0.4, 1e-9);
+  const double d = f.cfg.weights.obstacle_near_distance;
+  ASSERT_GT(d, 0.2);
+  EXPECT_NEAR(near, f.cfg.weights.obstacle_near * (d - 0.2) / d, 1e-9);
   EXPECT_GE(critic_obstacles(f.at(1, 2 - rr), f.ctx), f.cfg.weights.obstacle_hit);  // touching
-  f.cfg.weights.obstacle_near = 4.0;  // the weight is the one place the term's scale lives
+  f.cfg.weights.obstacle_near *= 2;  // the weight is the one place the term's scale lives
   EXPECT_NEAR(critic_obstacles(f.at(1, 2 - rr - 0.2), f.ctx), 2 * near, 1e-9);
 }
 
