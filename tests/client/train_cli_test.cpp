@@ -65,6 +65,27 @@ class TrainCli : public ::testing::Test {
 };
 olivia::test::TempDir* TrainCli::dir_ = nullptr;
 
+// scripts/train-default's replay rounds: the model drives among the real walkers of
+// replay_train, the expert labels the states it reaches.
+TEST_F(TrainCli, DaggerAmongRealWalkersIsLabelledByTheExpert) {
+  const std::string out_dir = (dir() / "dagger_replay").string();
+  auto [rc, out] = run_capture(olivia_exe(), {"sim", "generate", "--out", out_dir, "--scenario", "replay_train",
+                                              "--episodes", "2", "--frames-per-episode", "2", "--image-size", "64x48",
+                                              "--threads", "1", "--driver", "model", "--model", default_model(),
+                                              "--expert-mix", "0.1", "--seed", "4000"});
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream in(fs::path(out_dir) / "manifest.jsonl");
+  int n = 0;
+  for (std::string line; std::getline(in, line); ++n) {
+    const auto s = nlohmann::json::parse(line);
+    EXPECT_EQ(s["scenario"], "replay_train");
+    EXPECT_EQ(s["expert"].size(), 11u);
+    EXPECT_TRUE(fs::exists(fs::path(out_dir) / s["lidar"].get<std::string>()));
+  }
+  EXPECT_GE(n, 2);
+  EXPECT_LE(n, 4);
+}
+
 TEST_F(TrainCli, DaggerDataIsLabelledByTheExpertFromTheDriversStates) {
   std::ifstream in(dir() / "dagger" / "manifest.jsonl");
   std::vector<nlohmann::json> samples;
