@@ -8,7 +8,6 @@
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/route.hpp"
 #include "olivia/sim/scenarios.hpp"
-#include "olivia/sim/social_force.hpp"
 
 namespace olivia::sim {
 
@@ -187,15 +186,13 @@ EpisodeMetrics run_episode(World world, Planner& planner, const HarnessConfig& c
       if (world.present(i)) gap = std::min(gap, robot_person_gap(now, people[i]));
     }
     m.min_gap = std::min(m.min_gap, gap);
-    if (!world.obstacles().empty()) {
-      m.min_obstacle_gap = std::min(
-          m.min_obstacle_gap, obstacle_distance(Vec2(now.pose.x, now.pose.y), world.obstacles()) - now.radius);
-    }
+    const double wall_gap = robot_obstacle_gap(now, world.obstacles());
+    m.min_obstacle_gap = std::min(m.min_obstacle_gap, wall_gap);
     psv25.add(gap, dt);
     psv50.add(gap, dt);
     if (observer) observer(world, plan);
     const bool hit_person = gap < 0;
-    if (hit_person || robot_hits_obstacle(now, world.obstacles())) {
+    if (hit_person || robot_hits_obstacle(wall_gap)) {
       if (!m.collision) {
         m.collided_with = hit_person ? "person" : "obstacle";
         m.collision_time = t;

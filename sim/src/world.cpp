@@ -298,12 +298,17 @@ bool line_of_sight(const Vec2& from, const Vec2& to, const std::vector<Segment>&
   return true;
 }
 
-bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles) {
+double robot_obstacle_gap(const Robot& robot, const std::vector<Segment>& obstacles) {
   const Vec2 c(robot.pose.x, robot.pose.y);
-  for (const auto& s : obstacles) {
-    if (segment_distance(c, s.a, s.b) < robot.radius - 1e-3) return true;
-  }
-  return false;
+  double nearest = std::numeric_limits<double>::infinity();
+  for (const auto& s : obstacles) nearest = std::min(nearest, segment_distance(c, s.a, s.b));
+  return nearest - robot.radius;
+}
+
+bool robot_hits_obstacle(double obstacle_gap) { return obstacle_gap < -1e-3; }
+
+bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles) {
+  return robot_hits_obstacle(robot_obstacle_gap(robot, obstacles));
 }
 
 }  // namespace olivia::sim

@@ -135,7 +135,11 @@ double robot_person_gap(const Robot& robot, const Person& person);
 bool segments_intersect(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& d);
 // True when no obstacle segment blocks the straight line from `from` to `to`.
 bool line_of_sight(const Vec2& from, const Vec2& to, const std::vector<Segment>& obstacles);
-// True when the robot's disc overlaps a wall, closed door or object.
+// Edge-to-edge distance (m) from the robot's disc to the nearest wall, closed door or
+// object; infinity with none.
+double robot_obstacle_gap(const Robot& robot, const std::vector<Segment>& obstacles);
+// True when the robot's disc overlaps one: its gap below -1 mm.
+bool robot_hits_obstacle(double obstacle_gap);
 bool robot_hits_obstacle(const Robot& robot, const std::vector<Segment>& obstacles);
 
 }  // namespace olivia::sim
