@@ -1,4 +1,4 @@
-// Tests for model/src/lidar_io.cpp: PCD (ASCII, binary, compressed) through PCL and its
+// Tests for model/src/lidar_io.cpp and lidar_pcd.cpp: PCD (ASCII, binary, compressed) through PCL and its
 // VIEWPOINT, float32 triples and x, y, z, intensity quadruples, JSON points, ROS
 // PointCloud2 messages, format sniffing, validation.
 #include "olivia/model/lidar_io.hpp"

@@ -7,7 +7,7 @@
 // y left, z up). A PCD's VIEWPOINT (tx ty tz qw qx qy qz) is the pose of the cloud's
 // frame in the robot frame: each point p is returned as R(q) p + t (DECISIONS.md).
 //
-// PCL stays behind this header (it is slow to compile); only lidar_io.cpp includes it.
+// PCL stays behind this header (it is slow to compile); only lidar_pcd.cpp includes it.
 // Every decoder validates: at most `max_points` points, every coordinate finite.
 // Failures throw olivia::model::ModelError naming the field (kInvalidArgument for a
 // caller's bytes, kTooLarge for too many points, kIo for a file that cannot be read).
