@@ -141,19 +141,25 @@ std::shared_ptr<ClipModel> ClipModel::random(const ClipConfig& c, uint64_t seed)
 
 std::shared_ptr<ClipModel> ClipModel::load(const std::filesystem::path& dir, int stretch_to) {
   const auto f = SafetensorsFile::load(dir / "model.safetensors");
-  ClipConfig c = ClipConfig::from_weights(f);
-  const int file_ctx = c.context_length;
-  int target_ctx = file_ctx;  // a checkpoint runs at the context it has
-  std::string asked_by;
+  nlohmann::json j;
   const auto cfg_path = dir / "config.json";
   if (std::filesystem::exists(cfg_path)) {
     std::ifstream in(cfg_path);
-    nlohmann::json j;
     try {
       in >> j;
     } catch (const nlohmann::json::exception& e) {
       throw ModelError(ErrorKind::kCorrupt, cfg_path.string() + ": " + e.what());
     }
+  }
+  return load(f, j, stretch_to);
+}
+
+std::shared_ptr<ClipModel> ClipModel::load(const SafetensorsFile& f, const nlohmann::json& j, int stretch_to) {
+  ClipConfig c = ClipConfig::from_weights(f);
+  const int file_ctx = c.context_length;
+  int target_ctx = file_ctx;  // a checkpoint runs at the context it has
+  std::string asked_by;
+  if (j.is_object() && !j.empty()) {
     const nlohmann::json& cj = j.contains("clip") ? j["clip"] : j;
     c.vision_heads = cj.value("vision_heads", c.vision_heads);
     c.text_heads = cj.value("text_heads", c.text_heads);

@@ -8,6 +8,7 @@
 #include <random>
 #include <sstream>
 #include <string_view>
+#include <unordered_map>
 
 #include "olivia/base/file_io.hpp"
 #include "olivia/model/bpe_trainer.hpp"
@@ -190,13 +191,18 @@ std::shared_ptr<const Pipeline> Pipeline::load(const std::filesystem::path& dir)
   for (const char* f : {"config.json", "model.safetensors", "merges.txt"})
     if (!std::filesystem::exists(dir / f))
       throw ModelError(ErrorKind::kNotFound, (dir / f).string() + ": missing from the model version");
+  // Each file is read and parsed once.
   const nlohmann::json cj = read_json(dir / "config.json");
+  if (!cj.is_object() || !cj.contains("tpn") || !cj.contains("tsm"))
+    throw ModelError(ErrorKind::kCorrupt, (dir / "config.json").string() +
+                                              " has no tpn and tsm sections: not a complete OLiVia-Nav model "
+                                              "version (see model/README.md)");
   PipelineConfig cfg = pipeline_config_from_json(cj);
-  auto clip = ClipModel::load(dir);
+  const auto f = SafetensorsFile::load(dir / "model.safetensors");
+  auto clip = ClipModel::load(f, cj);
   cfg.image_size = clip->config().image_resolution;
   Tpn tpn(cfg.tpn);
   Tsm tsm(cfg.tsm);
-  const auto f = SafetensorsFile::load(dir / "model.safetensors");
   ParamList ps;
   tpn.parameters(ps);
   tsm.parameters(ps);
@@ -244,10 +250,19 @@ PreprocessConfig Pipeline::preprocess_config() const {
   return c;
 }
 
+int Pipeline::text_context() const { return std::max(2, std::min(config_.context_length, clip_->config().context_length)); }
+
+Mat Pipeline::embed_token_rows(const std::vector<std::vector<std::int32_t>>& rows) const {
+  for (const auto& r : rows)
+    if (r.empty() || static_cast<int>(r.size()) > text_context())
+      throw ModelError(ErrorKind::kInvalidArgument, "token row of " + std::to_string(r.size()) +
+                                                        " ids: the text encoder takes 1 to " +
+                                                        std::to_string(text_context()));
+  return clip_->embed_texts(rows);
+}
+
 std::vector<std::vector<std::int32_t>> Pipeline::tokenize(const std::vector<std::string>& texts) const {
-  // The model's context, or less when it was trained on shorter rows (config tokenizer.context_length).
-  const std::size_t ctx = static_cast<std::size_t>(
-      std::max(2, std::min(config_.context_length, clip_->config().context_length)));
+  const auto ctx = static_cast<std::size_t>(text_context());
   std::vector<std::vector<std::int32_t>> rows;
   rows.reserve(texts.size());
   for (const auto& t : texts) {
@@ -264,15 +279,26 @@ std::vector<std::vector<std::int32_t>> Pipeline::tokenize(const std::vector<std:
 }
 
 Mat Pipeline::embed_texts(const std::vector<std::string>& texts) const {
-  if (texts.empty()) return Mat(0, clip_->config().embed_dim);
   Mat out(static_cast<Eigen::Index>(texts.size()), clip_->config().embed_dim);
-  const auto rows = tokenize(texts);
+  // Captions of the version's own bank were embedded at load (or read from
+  // bank.safetensors): their rows are reused; only the others are encoded.
+  std::unordered_map<std::string_view, std::size_t> own;
+  for (std::size_t i = 0; i < bank_.size(); ++i) own.emplace(bank_.caption(i), i);
+  std::vector<std::size_t> todo;
+  for (std::size_t i = 0; i < texts.size(); ++i) {
+    const auto it = own.find(texts[i]);
+    if (it != own.end()) out.row(static_cast<Eigen::Index>(i)) = bank_.embeddings().row(static_cast<Eigen::Index>(it->second));
+    else todo.push_back(i);
+  }
+  // In chunks: bounded scratch memory for a long list.
   constexpr std::size_t kChunk = 32;
-  for (std::size_t i = 0; i < rows.size(); i += kChunk) {
-    const std::size_t n = std::min(kChunk, rows.size() - i);
-    std::vector<std::vector<std::int32_t>> part(rows.begin() + static_cast<std::ptrdiff_t>(i),
-                                                rows.begin() + static_cast<std::ptrdiff_t>(i + n));
-    out.middleRows(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(n)) = clip_->embed_texts(part);
+  for (std::size_t i = 0; i < todo.size(); i += kChunk) {
+    const std::size_t n = std::min(kChunk, todo.size() - i);
+    std::vector<std::string> part;
+    part.reserve(n);
+    for (std::size_t j = 0; j < n; ++j) part.push_back(texts[todo[i + j]]);
+    const Mat e = clip_->embed_texts(tokenize(part));
+    for (std::size_t j = 0; j < n; ++j) out.row(static_cast<Eigen::Index>(todo[i + j])) = e.row(static_cast<Eigen::Index>(j));
   }
   return out;
 }

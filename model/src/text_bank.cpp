@@ -16,7 +16,7 @@ RowVec normalised(const RowVec& e) {
 }
 }  // namespace
 
-void TextBank::add(std::string caption, const RowVec& embedding) {
+void TextBank::add(std::string caption, const RowVec& embedding, BankRowMeta meta) {
   if (dim_ == 0) dim_ = static_cast<int>(embedding.size());
   if (embedding.size() != dim_)
     throw ModelError(ErrorKind::kInvalidArgument, "text bank: embedding width " +
@@ -26,11 +26,15 @@ void TextBank::add(std::string caption, const RowVec& embedding) {
   rows_.conservativeResize(rows_.rows() + 1, dim_);
   rows_.row(rows_.rows() - 1) = e;
   captions_.push_back(std::move(caption));
+  metas_.push_back(meta);
 }
 
-void TextBank::add_all(const std::vector<std::string>& captions, const Mat& embeddings) {
+void TextBank::add_all(const std::vector<std::string>& captions, const Mat& embeddings,
+                       const std::vector<BankRowMeta>& metas) {
   if (static_cast<Eigen::Index>(captions.size()) != embeddings.rows())
     throw ModelError(ErrorKind::kInvalidArgument, "text bank: captions and embeddings differ in count");
+  if (!metas.empty() && metas.size() != captions.size())
+    throw ModelError(ErrorKind::kInvalidArgument, "text bank: captions and row metadata differ in count");
   if (dim_ == 0 && embeddings.rows() > 0) dim_ = static_cast<int>(embeddings.cols());
   if (embeddings.rows() > 0 && embeddings.cols() != dim_)
     throw ModelError(ErrorKind::kInvalidArgument, "text bank: embedding width mismatch");
@@ -40,6 +44,22 @@ void TextBank::add_all(const std::vector<std::string>& captions, const Mat& embe
   rows << rows_, add;
   rows_ = std::move(rows);
   captions_.insert(captions_.end(), captions.begin(), captions.end());
+  if (metas.empty()) metas_.resize(captions_.size());
+  else metas_.insert(metas_.end(), metas.begin(), metas.end());
+}
+
+TextBank TextBank::without(const std::function<bool(const BankRowMeta&)>& drop) const {
+  TextBank out(dim_);
+  std::vector<Eigen::Index> keep;
+  for (std::size_t i = 0; i < captions_.size(); ++i) {
+    if (drop(metas_[i])) continue;
+    keep.push_back(static_cast<Eigen::Index>(i));
+    out.captions_.push_back(captions_[i]);
+    out.metas_.push_back(metas_[i]);
+  }
+  out.rows_.resize(static_cast<Eigen::Index>(keep.size()), dim_);
+  for (std::size_t i = 0; i < keep.size(); ++i) out.rows_.row(static_cast<Eigen::Index>(i)) = rows_.row(keep[i]);
+  return out;
 }
 
 RowVec TextBank::embedding(std::size_t i) const {

@@ -323,7 +323,7 @@ void App::start_model_load() {
             store::ModelRecord rec;
             rec.version = version;
             rec.dir = dir.string();
-            rec.card = m->card;
+            rec.card = m->card();
             store::insert_model(c, rec);
           }
           auto act = store::active_model(c);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <set>
 
+#include "olivia/model/pipeline.hpp"
 #include "olivia/server/app.hpp"
 #include "olivia/server/log.hpp"
 
@@ -13,16 +14,20 @@ using model::Mat;
 
 namespace {
 
-std::shared_ptr<const BankIndex> index_from(const std::string& version, const std::vector<store::BankEntry>& rows,
-                                            int dim) {
-  std::vector<BankIndex::Entry> entries;
+// D_T from stored rows (their ids as row metadata); null when a row's width is not `dim`.
+std::shared_ptr<const model::TextBank> bank_from(const std::vector<store::BankEntry>& rows, int dim) {
+  std::vector<std::string> texts;
+  std::vector<model::BankRowMeta> metas;
   Mat m(static_cast<Eigen::Index>(rows.size()), dim);
   for (std::size_t i = 0; i < rows.size(); ++i) {
     if (static_cast<int>(rows[i].embedding.size()) != dim) return nullptr;
-    entries.push_back({rows[i].id, rows[i].caption_id, rows[i].text});
+    texts.push_back(rows[i].text);
+    metas.push_back({rows[i].id, rows[i].caption_id});
     m.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const model::RowVec>(rows[i].embedding.data(), dim);
   }
-  return std::make_shared<BankIndex>(version, std::move(entries), std::move(m));
+  auto b = std::make_shared<model::TextBank>(dim);
+  b->add_all(texts, m, metas);
+  return b;
 }
 
 std::vector<float> row_vector(const Mat& m, Eigen::Index r) {
@@ -33,11 +38,11 @@ std::vector<float> row_vector(const Mat& m, Eigen::Index r) {
 
 }  // namespace
 
-std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebuild) {
+std::shared_ptr<const model::TextBank> App::bank_for(const ServingModel& m, bool rebuild) {
   if (!rebuild) {
     auto rows = db_->read([&](store::Reader& c) { return store::load_bank(c, m.version); });
     if (!rows.empty()) {
-      if (auto idx = index_from(m.version, rows, m.embed_dim())) return idx;
+      if (auto b = bank_from(rows, m.embed_dim())) return b;
       log_warn("stored text bank does not match the model's width; rebuilding", {{"version", m.version}});
     }
   }
@@ -45,13 +50,14 @@ std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebui
   // versions), else a randomised subset of --bank-seed or the version's bank.jsonl.
   std::vector<std::string> seeds = db_->read([](store::Reader& r) { return store::latest_bank_seeds(r); });
   if (seeds.empty()) {
-    std::vector<std::string> all = !config_.bank_seed.empty() ? read_seed_captions(config_.bank_seed) : m.seed_captions;
+    std::vector<std::string> all =
+        !config_.bank_seed.empty() ? read_seed_captions(config_.bank_seed) : m.pipeline->bank().captions();
     seeds = random_subset(std::move(all), static_cast<std::size_t>(config_.bank_size), 20240917);
   }
   auto accepted = db_->read([](store::Reader& c) { return store::accepted_captions(c); });
   std::vector<std::string> texts = seeds;
   for (const auto& a : accepted) texts.push_back(a.long_text);
-  const Mat emb = embed_texts_chunked(m, texts);
+  const Mat emb = m.pipeline->embed_texts(texts);
   std::vector<store::BankEntry> rows;
   rows.reserve(texts.size());
   for (std::size_t i = 0; i < texts.size(); ++i) {
@@ -66,9 +72,9 @@ std::shared_ptr<const BankIndex> App::bank_for(const ServingModel& m, bool rebui
     return store::load_bank(c, m.version);
   });
   log_info("text bank built", {{"version", m.version}, {"seed", seeds.size()}, {"accepted", accepted.size()}});
-  auto idx = index_from(m.version, stored, m.embed_dim());
-  if (!idx) throw Error(ErrorKind::kInternal, "text bank: embedding width mismatch");
-  return idx;
+  auto b = bank_from(stored, m.embed_dim());
+  if (!b) throw Error(ErrorKind::kInternal, "text bank: embedding width mismatch");
+  return b;
 }
 
 std::shared_ptr<const ServingModel> App::activate_version(const std::string& version, const std::string& actor) {
@@ -116,12 +122,12 @@ void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
       });
       std::vector<std::string> texts;
       for (const auto& cap : accepted) texts.push_back(cap.long_text);
-      const Mat emb = texts.empty() ? Mat(0, m->embed_dim()) : embed_texts_chunked(*m, texts);
-      const bool had = std::any_of(old.entries().begin(), old.entries().end(), [&](const BankIndex::Entry& e) {
-        return e.caption_id && ids.count(*e.caption_id);
-      });
+      const Mat emb = m->pipeline->embed_texts(texts);
+      const auto changed = [&](const model::BankRowMeta& r) { return r.caption_id && ids.count(*r.caption_id); };
+      bool had = false;
+      for (std::size_t i = 0; i < old.size() && !had; ++i) had = changed(old.meta(i));
       if (had || !accepted.empty()) {
-        std::vector<std::int64_t> new_ids;
+        std::vector<model::BankRowMeta> metas;
         db_->write([&](store::Writer& c) {
           for (auto id : ids) store::remove_bank_caption(c, id, m->version);
           for (std::size_t i = 0; i < accepted.size(); ++i) {
@@ -129,23 +135,12 @@ void App::captions_changed(const std::vector<std::int64_t>& caption_ids) {
             e.caption_id = accepted[i].id;
             e.text = accepted[i].long_text;
             e.embedding = row_vector(emb, static_cast<Eigen::Index>(i));
-            new_ids.push_back(store::append_bank_entry(c, m->version, e));
+            metas.push_back({store::append_bank_entry(c, m->version, e), accepted[i].id});
           }
         });
-        std::vector<BankIndex::Entry> entries;
-        std::vector<Eigen::Index> keep;
-        for (std::size_t i = 0; i < old.size(); ++i) {
-          if (old.entry(i).caption_id && ids.count(*old.entry(i).caption_id)) continue;
-          entries.push_back(old.entry(i));
-          keep.push_back(static_cast<Eigen::Index>(i));
-        }
-        Mat rows_m(static_cast<Eigen::Index>(keep.size() + accepted.size()), m->embed_dim());
-        for (std::size_t i = 0; i < keep.size(); ++i) rows_m.row(static_cast<Eigen::Index>(i)) = old.rows().row(keep[i]);
-        for (std::size_t i = 0; i < accepted.size(); ++i) {
-          entries.push_back({new_ids[i], accepted[i].id, accepted[i].long_text});
-          rows_m.row(static_cast<Eigen::Index>(keep.size() + i)) = emb.row(static_cast<Eigen::Index>(i));
-        }
-        publish(m->with_bank(std::make_shared<BankIndex>(m->version, std::move(entries), std::move(rows_m))));
+        auto next = std::make_shared<model::TextBank>(old.without(changed));
+        next->add_all(texts, emb, metas);
+        publish(m->with_bank(std::move(next)));
       }
     }
   } catch (const std::exception& e) {

@@ -34,15 +34,15 @@ PairSet load_pairs(const App& app, const ServingModel& m,
       continue;  // a deleted blob: skip the pair
     }
     auto chw = model::preprocess_image(reinterpret_cast<const std::uint8_t*>(bytes.data()),
-                                       bytes.size(), m.preprocess);
+                                       bytes.size(), m.pipeline->preprocess_config());
     s.pairs.images.insert(s.pairs.images.end(), chw.begin(), chw.end());
     texts.push_back(p.long_text);
     shorts.push_back(p.short_text.empty() ? p.long_text : p.short_text);
     s.image_ids.push_back(p.image_id);
     ++s.pairs.n;
   }
-  s.pairs.long_tokens = m.tokenize(texts);
-  s.pairs.short_tokens = m.tokenize(shorts);
+  s.pairs.long_tokens = m.pipeline->tokenize(texts);
+  s.pairs.short_tokens = m.pipeline->tokenize(shorts);
   return s;
 }
 
@@ -132,7 +132,7 @@ std::string App::commit_finetuned(JobContext& ctx, const FinetuneStart& from,
   const std::int64_t audit_mark = from.audit_mark;
   const std::string version =
       db_->read([](store::Reader& c) { return store::next_model_version(c); });
-  nlohmann::json card = parent->card.is_object() ? parent->card : nlohmann::json::object();
+  nlohmann::json card = parent->card().is_object() ? parent->card() : nlohmann::json::object();
   card["version"] = version;
   card["parent"] = parent->version;
   card["created_by"] = kind + " job " + std::to_string(ctx.job().id);

@@ -6,6 +6,7 @@
 #include <random>
 
 #include "finetune_jobs.hpp"
+#include "olivia/model/pipeline.hpp"
 #include "olivia/server/app.hpp"
 
 namespace olivia::server {
@@ -37,7 +38,7 @@ nlohmann::json App::run_llu_update(JobContext& ctx) {
     throw Error(ErrorKind::kConflict, "llu_update needs at least 2 captioned images");
   ctx.step(0.02, 0);
 
-  auto clip = model::ClipModel::load(parent->dir);  // a private, trainable copy of F_I and F_T
+  auto clip = std::make_shared<model::ClipModel>(parent->pipeline->clip());  // a private, trainable copy of F_I and F_T
   const PairSet batch = load_pairs(*this, *parent, batch_pairs);
   const PairSet probe = load_pairs(*this, *parent, probe_pairs);
   if (batch.n() < 2)

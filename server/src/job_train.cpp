@@ -7,6 +7,7 @@
 #include <random>
 
 #include "finetune_jobs.hpp"
+#include "olivia/model/pipeline.hpp"
 #include "olivia/model/optim.hpp"
 #include "olivia/server/app.hpp"
 
@@ -34,7 +35,7 @@ nlohmann::json App::run_train(JobContext& ctx) {
   const std::vector<store::TrainingPair> train_pairs(
       pairs.begin() + static_cast<std::ptrdiff_t>(held), pairs.end());
   ctx.step(0.02, 0);
-  auto clip = model::ClipModel::load(parent->dir);
+  auto clip = std::make_shared<model::ClipModel>(parent->pipeline->clip());  // a private, trainable copy
   const PairSet train = load_pairs(*this, *parent, train_pairs);
   const PairSet probe = load_pairs(*this, *parent, held_pairs);
   if (train.n() < 2 || probe.n() < 2)

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "inputs.hpp"
+#include "olivia/model/pipeline.hpp"
 #include "routes.hpp"
 
 namespace olivia::server {
@@ -39,10 +40,10 @@ struct CheckedUpload {
 
 CheckedUpload check_upload(App& app, std::string bytes, const std::string& name) {
   const auto m = app.model().get();
-  auto u = decode_image_upload(std::move(bytes), name, app.config(), m ? m->preprocess.image_size : 0);
+  auto u = decode_image_upload(std::move(bytes), name, app.config(), m ? m->image_size() : 0);
   CheckedUpload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.width, u.height, {}};
   if (m) {
-    const auto e = with_field(name, [&] { return m->embed_image(u.rgb); });
+    const auto e = with_field(name, [&] { return m->pipeline->embed_image(u.rgb); });
     out.embedding.assign(e.data(), e.data() + e.size());
   }
   return out;
@@ -407,9 +408,10 @@ Response teacher_run(App& app, Request& req) {
 Response get_bank(App& app, Request&) {
   const auto m = app.serving();
   std::size_t seeds = 0;
-  for (const auto& e : m->bank->entries()) seeds += e.caption_id ? 0 : 1;
+  for (std::size_t i = 0; i < m->bank->size(); ++i) seeds += m->bank->meta(i).caption_id ? 0 : 1;
+  // The bank is always the served version's own (embedded with its F_T).
   return Response::json({{"model_version", m->version},
-                         {"bank_version", m->bank->model_version()},
+                         {"bank_version", m->version},
                          {"size", m->bank->size()},
                          {"seed", seeds},
                          {"accepted", m->bank->size() - seeds},

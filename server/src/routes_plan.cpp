@@ -8,6 +8,7 @@
 #include <tuple>
 
 #include "inputs.hpp"
+#include "olivia/model/pipeline.hpp"
 #include "olivia/server/log.hpp"
 #include "routes.hpp"
 
@@ -17,6 +18,16 @@ namespace {
 
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// One row of D_T as the plan's context and /v1/retrieve's results show it.
+nlohmann::json bank_row_json(const model::TextBank& bank, int index, float similarity) {
+  const auto i = static_cast<std::size_t>(index);
+  const auto& meta = bank.meta(i);
+  return {{"caption_id", meta.caption_id ? nlohmann::json(*meta.caption_id) : nlohmann::json()},
+          {"bank_entry_id", meta.entry_id},
+          {"caption", bank.caption(i)},
+          {"similarity", similarity}};
 }
 
 // Holds the calling thread on one CPU while a plan computes: the slot-th CPU of those
@@ -179,18 +190,19 @@ Response plan(App& app, Request& req) {
   const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
   const auto m = app.serving();
   auto t0 = std::chrono::steady_clock::now();
-  PlanBody b = parse_plan(req, app.config(), m->preprocess.image_size);
+  PlanBody b = parse_plan(req, app.config(), m->image_size());
   const double t_decode = ms_since(t0);
-  PlanInput in;
+  model::PlanRequest in;
   in.image = &b.image.rgb;
   in.lidar = &b.lidar;
   in.goal = b.goal.pose;
   in.goal_has_phi = b.goal.has_phi;
-  in.v = b.v;
-  in.omega = b.omega;
+  in.v_now = b.v;
+  in.omega_now = b.omega;
   in.shield = b.shield.value_or(app.config().shield);
-  const auto out = with_field("image", [&] { return m->plan(in); });
-  if (!plan_output_finite(out)) {
+  in.bank = m->bank.get();  // the daemon's D_T, not the version's seed bank
+  const auto out = with_field("image", [&] { return m->pipeline->plan(in); });
+  if (!plan_finite(out)) {
     // Versions are smoke-planned before they serve; an input can still drive one out of
     // range. A robot gets an error it must handle, never a null or NaN command.
     log_error("plan produced non-finite numbers", {{"model_version", m->version}});
@@ -219,35 +231,31 @@ Response plan(App& app, Request& req) {
   // Known only once the buffer's thread has stored the frame (a plan never waits for it).
   const auto image_id = app.buffer().known_id(b.image.sha256);
   nlohmann::json trajs = nlohmann::json::array();
+  const double pose_dt = m->pipeline->config().tpn.dt;  // s between poses (pose j at t = j * dt)
   for (const auto& t : out.trajectories) {
     nlohmann::json poses = nlohmann::json::array();
     for (std::size_t j = 0; j < t.poses.size(); ++j) {
       const auto& p = t.poses[j];
       // x, y, phi, t (s; to the microsecond: the model's dt is a float)
-      poses.push_back({p[0], p[1], p[2], std::round(static_cast<double>(j) * out.pose_dt * 1e6) / 1e6});
+      poses.push_back({p[0], p[1], p[2], std::round(static_cast<double>(j) * pose_dt * 1e6) / 1e6});
     }
-    trajs.push_back({{"poses", poses}, {"score", t.score}});
+    trajs.push_back({{"poses", poses}, {"score", t.probability}});
   }
-  nlohmann::json context = nullptr;
-  if (out.bank_index >= 0) {
-    const auto& e = m->bank->entry(static_cast<std::size_t>(out.bank_index));
-    context = {{"caption_id", e.caption_id ? nlohmann::json(*e.caption_id) : nlohmann::json()},
-               {"bank_entry_id", e.entry_id},
-               {"caption", e.text},
-               {"similarity", out.similarity}};
-  }
+  const nlohmann::json context =
+      out.caption_index >= 0 ? bank_row_json(*m->bank, out.caption_index, out.caption_similarity) : nlohmann::json();
   const double total = ms_since(t_start);
   auto& mx = app.metrics();
   mx.observe_stage("decode", t_decode);
-  mx.observe_stage("image_encoder", out.t_image_encoder);
-  mx.observe_stage("retrieve", out.t_retrieve);
-  mx.observe_stage("tpn", out.t_tpn);
-  mx.observe_stage("tsm", out.t_tsm);
+  // image_encoder: resizing the decoded frame and F_I (the pipeline times them apart).
+  mx.observe_stage("image_encoder", out.timings.decode + out.timings.image_encoder);
+  mx.observe_stage("retrieve", out.timings.retrieve);
+  mx.observe_stage("tpn", out.timings.tpn);
+  mx.observe_stage("tsm", out.timings.tsm);
   mx.observe_stage("total", total);
   return Response::json({{"model_version", m->version},
                          {"trajectories", trajs},
                          {"selected", out.selected},
-                         {"control", {{"v", out.v}, {"omega", out.omega}}},
+                         {"control", {{"v", out.command.v}, {"omega", out.command.omega}}},
                          {"goal",
                           {{"distance", out.goal.distance},
                            {"bearing", out.goal.bearing},
@@ -261,10 +269,10 @@ Response plan(App& app, Request& req) {
                          {"lidar_points", b.lidar.size()},
                          {"timing_ms",
                           {{"decode", t_decode},
-                           {"image_encoder", out.t_image_encoder},
-                           {"retrieve", out.t_retrieve},
-                           {"tpn", out.t_tpn},
-                           {"tsm", out.t_tsm},
+                           {"image_encoder", out.timings.decode + out.timings.image_encoder},
+                           {"retrieve", out.timings.retrieve},
+                           {"tpn", out.timings.tpn},
+                           {"tsm", out.timings.tsm},
                            {"total", total}}}});
 }
 
@@ -278,7 +286,7 @@ Response retrieve(App& app, Request& req) {
   if (req.is_multipart()) {
     const auto* p = req.part("image");
     if (!p) bad_request("image: missing (a multipart part named 'image')");
-    img = decode_image_upload(p->content, "image", app.config(), m->preprocess.image_size);
+    img = decode_image_upload(p->content, "image", app.config(), m->image_size());
     if (const auto* kp = req.part("k")) {
       nlohmann::json kj = parse_request_json(kp->content, "k");
       k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, app.config().max_k);
@@ -286,17 +294,13 @@ Response retrieve(App& app, Request& req) {
   } else {
     const auto j = json_body(req);
     img = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
-                              "image", app.config(), m->preprocess.image_size);
+                              "image", app.config(), m->image_size());
     k = int_field(j, "k", "k", false, 1, app.config().max_k, 5);
   }
-  const auto q = with_field("image", [&] { return m->embed_image(img.rgb); });
+  const auto q = with_field("image", [&] { return m->pipeline->embed_image(img.rgb); });
   nlohmann::json results = nlohmann::json::array();
   for (const auto& h : m->bank->top_k(q, static_cast<int>(k))) {
-    const auto& e = m->bank->entry(static_cast<std::size_t>(h.index));
-    results.push_back({{"caption_id", e.caption_id ? nlohmann::json(*e.caption_id) : nlohmann::json()},
-                       {"bank_entry_id", e.entry_id},
-                       {"caption", e.text},
-                       {"similarity", h.similarity}});
+    results.push_back(bank_row_json(*m->bank, h.index, h.score));
   }
   return Response::json({{"model_version", m->version}, {"bank_size", m->bank->size()}, {"results", results}});
 }
@@ -332,8 +336,8 @@ Response embed_image(App& app, Request& req) {
   nlohmann::json out = nlohmann::json::array();
   for (std::size_t i = 0; i < blobs.size(); ++i) {
     const auto name = "images[" + std::to_string(i) + "]";
-    auto img = decode_image_upload(std::move(blobs[i]), name, app.config(), m->preprocess.image_size);
-    out.push_back(vec_json(with_field(name, [&] { return m->embed_image(img.rgb); })));
+    auto img = decode_image_upload(std::move(blobs[i]), name, app.config(), m->image_size());
+    out.push_back(vec_json(with_field(name, [&] { return m->pipeline->embed_image(img.rgb); })));
   }
   return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});
 }
@@ -357,18 +361,19 @@ Response embed_text(App& app, Request& req) {
       if (s.size() > 65536) bad_request("texts[" + std::to_string(i) + "]: longer than 65536 bytes");
       v.push_back(s);
     }
-    e = m->embed_texts(v);
+    e = m->pipeline->embed_texts(v);
   } else if (const auto* rows = field(j, "token_ids")) {
     if (!rows->is_array() || rows->empty()) bad_request("token_ids: expected a non-empty array of id arrays");
     if (rows->size() > max_batch) throw HttpError(ErrorKind::kTooLarge, "token_ids: more than --max-batch " + std::to_string(max_batch));
-    const auto vocab = m->clip->config().vocab_size;
+    const auto vocab = m->pipeline->clip().config().vocab_size;
+    const int context = m->pipeline->text_context();
     std::vector<std::vector<std::int32_t>> ids;
     for (std::size_t r = 0; r < rows->size(); ++r) {
       const auto name = "token_ids[" + std::to_string(r) + "]";
       const auto& row = (*rows)[r];
       if (!row.is_array() || row.empty()) bad_request(name + ": expected a non-empty array of integers");
-      if (row.size() > static_cast<std::size_t>(m->context_length)) {
-        bad_request(name + ": longer than the context length " + std::to_string(m->context_length));
+      if (row.size() > static_cast<std::size_t>(context)) {
+        bad_request(name + ": longer than the context length " + std::to_string(context));
       }
       std::vector<std::int32_t> one;
       for (std::size_t i = 0; i < row.size(); ++i) {
@@ -379,7 +384,7 @@ Response embed_text(App& app, Request& req) {
       }
       ids.push_back(std::move(one));
     }
-    e = m->embed_token_ids(ids);
+    e = m->pipeline->embed_token_rows(ids);
   } else {
     bad_request("texts: missing (give \"texts\" or \"token_ids\")");
   }

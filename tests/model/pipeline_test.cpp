@@ -136,7 +136,8 @@ TEST(Pipeline, BankEmbeddingsCachedWithTheVersionAndCheckedAtLoad) {
   ASSERT_TRUE(fs::exists(dir / "bank.safetensors"));
   const auto cached = om::Pipeline::load(dir);
   EXPECT_TRUE(cached->bank_from_cache());
-  const om::TextBank fresh = cached->build_bank(cached->bank().captions());
+  om::TextBank fresh(cached->bank().dim());  // encoded now, not through the bank
+  fresh.add_all(cached->bank().captions(), cached->clip().embed_texts(cached->tokenize(cached->bank().captions())));
   ASSERT_EQ(fresh.size(), cached->bank().size());
   EXPECT_LT((fresh.embeddings() - cached->bank().embeddings()).cwiseAbs().maxCoeff(), 1e-5);
 
@@ -163,5 +164,44 @@ TEST(Pipeline, BankEmbeddingsCachedWithTheVersionAndCheckedAtLoad) {
   const auto damaged = om::Pipeline::load(dir);
   EXPECT_FALSE(damaged->bank_from_cache());
   EXPECT_EQ(damaged->bank().size(), 3u);
+  fs::remove_all(dir);
+}
+
+// embed_texts: the version's own bank captions come from the bank (no encoding), the
+// others are encoded, in chunks, exactly as the text encoder encodes them alone.
+TEST(Pipeline, EmbedTextsReusesTheOwnBankAndEncodesTheRest) {
+  const fs::path dir = write_random_version("embed_texts");
+  const auto p = om::Pipeline::load(dir);
+  ASSERT_EQ(p->bank().size(), 3u);
+  std::vector<std::string> texts = {p->bank().caption(1), "a new caption about a crowded lobby"};
+  for (int i = 0; i < 40; ++i) texts.push_back("caption number " + std::to_string(i));  // more than a chunk
+  const om::Mat e = p->embed_texts(texts);
+  ASSERT_EQ(e.rows(), static_cast<Eigen::Index>(texts.size()));
+  EXPECT_EQ((e.row(0) - p->bank().embeddings().row(1)).cwiseAbs().maxCoeff(), 0.0f);
+  for (std::size_t i = 1; i < texts.size(); ++i) {
+    const om::Mat alone = p->clip().embed_texts(p->tokenize({texts[i]}));
+    EXPECT_LT((e.row(static_cast<Eigen::Index>(i)) - alone.row(0)).cwiseAbs().maxCoeff(), 1e-5) << i;
+  }
+  EXPECT_EQ(p->embed_texts({}).rows(), 0);
+  // token rows: at most text_context() ids, never empty
+  EXPECT_EQ(static_cast<int>(p->tokenize({std::string(4000, 'a')})[0].size()), p->text_context());
+  EXPECT_THROW(p->embed_token_rows({std::vector<std::int32_t>(static_cast<std::size_t>(p->text_context()) + 1, 1)}),
+               om::ModelError);
+  EXPECT_THROW(p->embed_token_rows({{}}), om::ModelError);
+  const auto rows = p->tokenize({texts[1]});
+  EXPECT_LT((p->embed_token_rows(rows).row(0) - e.row(1)).cwiseAbs().maxCoeff(), 1e-5);
+  fs::remove_all(dir);
+}
+
+TEST(Pipeline, ConfigWithoutPlannerSectionsIsRefusedByName) {
+  const fs::path dir = write_random_version("no_tpn");
+  { std::ofstream(dir / "config.json", std::ios::trunc) << R"({"clip": {}})"; }
+  try {
+    om::Pipeline::load(dir);
+    FAIL();
+  } catch (const om::ModelError& e) {
+    EXPECT_EQ(e.kind(), olivia::ErrorKind::kCorrupt);
+    EXPECT_NE(std::string(e.what()).find("no tpn and tsm sections"), std::string::npos) << e.what();
+  }
   fs::remove_all(dir);
 }

@@ -12,6 +12,7 @@
 #include "raw_socket.hpp"
 #include "server_fixture.hpp"
 #include "sql.hpp"  // counts read from the file, not through the code under test
+#include "olivia/model/pipeline.hpp"
 #include "olivia/server/auth.hpp"
 #include "olivia/store/records.hpp"
 
@@ -207,18 +208,23 @@ TEST(Attack, AVersionWithNonFiniteWeightsNeitherActivatesNorServes) {
 }
 
 TEST(Attack, PlanOutputsWithNonFiniteNumbersAreDetected) {
-  PlanOutput out;
+  model::PlanResult out;
   out.image_embedding = model::RowVec::Zero(1, 4);
-  out.trajectories.push_back({{{0, 0, 0}, {0.5, 0, 0}}, 0.5f});
-  EXPECT_TRUE(plan_output_finite(out));
-  for (int k = 0; k < 4; ++k) {
-    PlanOutput bad = out;
+  model::ScoredTrajectory t;
+  t.poses = {{0, 0, 0}, {0.5, 0, 0}};
+  t.probability = 0.5f;
+  out.trajectories.push_back(t);
+  EXPECT_TRUE(plan_finite(out));
+  for (int k = 0; k < 6; ++k) {
+    model::PlanResult bad = out;
     const double nan = std::nan("");
-    if (k == 0) bad.v = nan;
-    if (k == 1) bad.omega = std::numeric_limits<double>::infinity();
+    if (k == 0) bad.command.v = nan;
+    if (k == 1) bad.command.omega = std::numeric_limits<double>::infinity();
     if (k == 2) bad.trajectories[0].poses[1][1] = nan;
-    if (k == 3) bad.trajectories[0].score = std::nanf("");
-    EXPECT_FALSE(plan_output_finite(bad)) << k;
+    if (k == 3) bad.trajectories[0].probability = std::nanf("");
+    if (k == 4) bad.caption_similarity = std::nanf("");
+    if (k == 5) bad.image_embedding(0, 2) = std::numeric_limits<float>::infinity();
+    EXPECT_FALSE(plan_finite(bad)) << k;
   }
 }
 

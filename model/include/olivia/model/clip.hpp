@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "olivia/model/layers.hpp"
 #include "olivia/model/safetensors.hpp"
 #include "olivia/model/tensor.hpp"
@@ -159,6 +161,11 @@ class ClipModel {
   // positional_embedding_res is a copy of positional_embedding. Missing/mis-shaped
   // tensors throw, naming them.
   static std::shared_ptr<ClipModel> load(const std::filesystem::path& dir, int stretch_to = 0);
+  // The same from a weights file already open and config.json already parsed (its
+  // "clip" section or the whole object; an empty or null object: none), so that a
+  // model version's loader reads each file once.
+  static std::shared_ptr<ClipModel> load(const SafetensorsFile& weights, const nlohmann::json& config,
+                                         int stretch_to = 0);
   static std::shared_ptr<ClipModel> random(const ClipConfig& c, uint64_t seed);
   void save(const std::filesystem::path& dir) const;  // model.safetensors + config.json
 

@@ -124,6 +124,11 @@ class Pipeline {
   Mat embed_texts(const std::vector<std::string>& texts) const;  // (N, D), normalised
   // Token rows for the text encoder ([sot, ..., eot], at most context_length).
   std::vector<std::vector<std::int32_t>> tokenize(const std::vector<std::string>& texts) const;
+  // The longest token row the text encoder takes: the model's context, or less when it
+  // was trained on shorter rows (config tokenizer.context_length).
+  int text_context() const;
+  // L2-normalised E_T of token rows as tokenize() makes them (N, D).
+  Mat embed_token_rows(const std::vector<std::vector<std::int32_t>>& rows) const;
   TextBank build_bank(const std::vector<std::string>& captions) const;
 
   const TextBank& bank() const { return bank_; }

@@ -135,7 +135,7 @@ class App {
   // D_T for `m`: the stored bank of its version, else seed captions (a randomised
   // subset of --bank-seed or the version's bank.jsonl, size --bank-size) plus every
   // accepted caption, embedded with m's F_T and stored.
-  std::shared_ptr<const BankIndex> bank_for(const ServingModel& m, bool rebuild);
+  std::shared_ptr<const model::TextBank> bank_for(const ServingModel& m, bool rebuild);
   // Loads a stored version, attaches its bank, marks it active in the store (audit
   // log) and swaps it in. Plans in flight finish on the model they hold.
   std::shared_ptr<const ServingModel> activate_version(const std::string& version, const std::string& actor);
