@@ -13,6 +13,7 @@
 #include "olivia/server/origin_guard.hpp"
 #include "olivia/server/process_stats.hpp"
 #include "olivia/server/routes_web.hpp"
+#include "routes.hpp"
 #include "olivia/version.hpp"
 
 namespace olivia::server {
@@ -73,12 +74,6 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
                     " without API tokens: pass --tokens FILE or run `oliviad token create`");
   }
   blobs_ = std::make_unique<store::BlobStore>(fs::path(config_.data_dir) / "blobs");
-  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const int workers = config_.plan_workers > 0 ? config_.plan_workers : cores;
-  plan_gate_ = std::make_unique<AdmissionGate>(std::min(workers, config_.threads), config_.plan_queue_depth);
-  buffer_ = std::make_unique<LluBuffer>(*db_, *blobs_, config_.llu_dedup_cosine,
-                                        static_cast<std::size_t>(config_.buffer_queue));
-  jobs_ = std::make_unique<JobRunner>(*db_, config_.job_lease_seconds, 2);
   if (!config_.teacher_url.empty()) {
     TeacherConfig tc;
     tc.url = config_.teacher_url;
@@ -87,17 +82,35 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
     if (const char* key = std::getenv(config_.teacher_key_env.c_str())) tc.api_key = key;
     teacher_ = std::make_unique<Teacher>(tc);
     teacher_job_ = std::make_unique<TeacherJob>(*teacher_, *db_, *blobs_,
-                                                [this](std::int64_t id) { caption_changed(id); });
+                                                [this](std::int64_t id) { curation_->captions_changed({id}); });
   }
+  // The services, each over what it needs (no service sees the App).
+  models_ = std::make_unique<ModelService>(config_, *db_);
+  jobs_ = std::make_unique<JobService>(config_, *db_, *blobs_, *models_, teacher_job_.get());
+  curation_ = std::make_unique<CurationService>(config_, *db_, *blobs_, *models_, *jobs_);
+  plans_ = std::make_unique<PlanService>(config_, *db_, *blobs_, *models_);
   forget_unfinished_idempotent_requests(*db_);
+  add_metrics();
+  register_service_routes();
+  register_plan_routes(router_, *plans_, config_, metrics_);
+  register_curation_routes(router_, *curation_, config_, *auth_);
+  register_job_routes(router_, *jobs_, config_, draining_);
+  register_model_routes(router_, *models_);
+  register_admin_routes(router_, *auth_, *db_, config_);
+  register_web_routes(router_, config_.web_dir);  // the operator console (web/)
+}
+
+void App::add_metrics() {
+  auto& plan_gate = plans_->gate();
+  auto& buffer = plans_->buffer();
   metrics_.add_gauge("olivia_plan_queue_requests",
-                     "Requests (plan, retrieve, embed) computing in a plan slot or waiting for one.", [this] {
-    return std::vector<std::pair<std::string, double>>{{"state=\"running\"", plan_gate_->running()},
-                                                       {"state=\"waiting\"", plan_gate_->waiting()}};
+                     "Requests (plan, retrieve, embed) computing in a plan slot or waiting for one.", [&plan_gate] {
+    return std::vector<std::pair<std::string, double>>{{"state=\"running\"", plan_gate.running()},
+                                                       {"state=\"waiting\"", plan_gate.waiting()}};
   });
   metrics_.add_gauge("olivia_plans_in_flight", "POST /v1/plan requests being handled (waiting, computing or answering).",
                      [this] { return std::vector<std::pair<std::string, double>>{{"", metrics_.in_flight("plan")}}; });
-  metrics_.add_gauge("olivia_llu_buffer_images", "LLU buffer: images by status and frames waiting to be stored.", [this] {
+  metrics_.add_gauge("olivia_llu_buffer_images", "LLU buffer: images by status and frames waiting to be stored.", [this, &buffer] {
     std::vector<std::pair<std::string, double>> v;
     try {
       db_->read([&](store::Reader& c) {
@@ -109,11 +122,11 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
       });
     } catch (const std::exception&) {
     }
-    v.emplace_back("status=\"queued\"", static_cast<double>(buffer_->depth()));
+    v.emplace_back("status=\"queued\"", static_cast<double>(buffer.depth()));
     return v;
   });
-  metrics_.add_counter("olivia_llu_frames_total", "Plan frames offered to the LLU buffer, by what became of them.", [this] {
-    const auto n = buffer_->counts();
+  metrics_.add_counter("olivia_llu_frames_total", "Plan frames offered to the LLU buffer, by what became of them.", [&buffer] {
+    const auto n = buffer.counts();
     return std::vector<std::pair<std::string, double>>{
         {"outcome=\"stored\"", static_cast<double>(n.stored)},
         {"outcome=\"duplicate\"", static_cast<double>(n.duplicate)},
@@ -140,12 +153,12 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
   });
   metrics_.add_gauge("olivia_bank_captions", "Captions in the text bank D_T of the served model.", [this] {
     std::vector<std::pair<std::string, double>> v;
-    if (auto m = model_.get()) v.emplace_back("", m->bank ? static_cast<double>(m->bank->size()) : 0.0);
+    if (auto m = models_->current()) v.emplace_back("", m->bank ? static_cast<double>(m->bank->size()) : 0.0);
     return v;
   });
   metrics_.add_gauge("olivia_model_info", "The active model version (value 1).", [this] {
     std::vector<std::pair<std::string, double>> v;
-    if (auto m = model_.get()) v.emplace_back("version=\"" + m->version + "\"", 1);
+    if (auto m = models_->current()) v.emplace_back("version=\"" + m->version + "\"", 1);
     return v;
   });
   metrics_.add_gauge("olivia_build_info", "The daemon's version and git commit (value 1).", [] {
@@ -165,23 +178,6 @@ App::App(ServerConfig config) : config_(std::move(config)), request_id_prefix_(r
     return std::vector<std::pair<std::string, double>>{{"", not_ready_reason().empty() ? 1.0 : 0.0}};
   });
   add_process_metrics(metrics_);
-  register_service_routes();
-  register_feature_routes();
-  register_job_handlers();
-}
-
-void App::register_job_handlers() {
-  jobs_->add_handler("rebuild_bank", [this](JobContext& ctx) { return run_rebuild_bank(ctx); });
-  jobs_->add_handler("llu_update", [this](JobContext& ctx) { return run_llu_update(ctx); });
-  jobs_->add_handler("train", [this](JobContext& ctx) { return run_train(ctx); });
-  // Registered with or without a teacher: a teacher_run job queued by an earlier run
-  // that had one fails with a reason instead of an unknown kind.
-  jobs_->add_handler("teacher_run", [this](JobContext& ctx) {
-    if (!teacher_job_) {
-      throw Error(ErrorKind::kConflict, "no teacher is configured (--teacher-url): this daemon cannot run teacher_run jobs");
-    }
-    return teacher_job_->run(ctx);
-  });
 }
 
 App::~App() {
@@ -191,171 +187,14 @@ App::~App() {
 
 void App::stop_background() {
   if (jobs_) jobs_->stop();
-  if (buffer_) buffer_->stop();
-}
-
-std::shared_ptr<const ServingModel> App::serving() const {
-  auto m = model_.get();
-  if (!m) throw Error(ErrorKind::kUnavailable, not_ready_reason().empty() ? "no model loaded" : not_ready_reason());
-  return m;
-}
-
-void App::publish(std::shared_ptr<const ServingModel> m) { model_.set(std::move(m)); }
-
-fs::path App::models_dir() const { return fs::path(config_.data_dir) / "models"; }
-
-AdmissionGate::Ticket AdmissionGate::try_enter(std::chrono::milliseconds max_wait) {
-  std::unique_lock lock(mu_);
-  if (const auto free = std::find(busy_.begin(), busy_.end(), false); free != busy_.end() && queue_.empty()) {
-    *free = true;
-    return Ticket(this, static_cast<int>(free - busy_.begin()));
-  }
-  if (static_cast<int>(queue_.size()) >= queue_max_) return Ticket(nullptr, -1);
-  Waiter me;
-  queue_.push_back(&me);
-  // release() hands its slot over (it stays busy) and sets `granted`.
-  if (me.cv.wait_for(lock, max_wait, [&] { return me.granted; })) return Ticket(this, me.slot);
-  queue_.erase(std::find(queue_.begin(), queue_.end(), &me));
-  return Ticket(nullptr, -1);
-}
-
-void AdmissionGate::release(int slot) {
-  std::lock_guard lock(mu_);
-  if (queue_.empty()) {
-    busy_[static_cast<std::size_t>(slot)] = false;
-    return;
-  }
-  Waiter* next = queue_.front();
-  queue_.pop_front();
-  next->granted = true;
-  next->slot = slot;
-  next->cv.notify_one();  // under the lock: `next` lives on its thread's stack until it wakes
-}
-
-int AdmissionGate::running() const {
-  std::lock_guard lock(mu_);
-  return static_cast<int>(std::count(busy_.begin(), busy_.end(), true));
-}
-
-int AdmissionGate::waiting() const {
-  std::lock_guard lock(mu_);
-  return static_cast<int>(queue_.size());
-}
-
-fs::path App::resolve_model_dir(std::string& version, bool& from_store) const {
-  from_store = false;
-  if (!config_.model_dir.empty()) {
-    version = fs::path(config_.model_dir).filename().string();
-    return config_.model_dir;
-  }
-  const auto active = db_->read([](store::Reader& r) { return store::active_model(r); });
-  if (active) {
-    from_store = true;
-    version = active->version;
-    fs::path dir = active->dir;
-    return dir.is_absolute() ? dir : fs::path(config_.data_dir) / dir;
-  }
-  version = "default";
-  return OLIVIA_DEFAULT_MODEL_DIR;
-}
-
-std::shared_ptr<const ServingModel> App::load_fallback(const std::string& failed, const std::string& reason) {
-  // The active version's ancestors first (what it was fine-tuned from), then every
-  // other stored version, newest first.
-  auto candidates = db_->read([&](store::Reader& c) {
-    std::vector<store::ModelRecord> out;
-    std::set<std::string> seen{failed};
-    auto rec = store::get_model(c, failed);
-    while (rec && rec->parent && !seen.count(*rec->parent)) {
-      seen.insert(*rec->parent);
-      rec = store::get_model(c, *rec->parent);
-      if (rec) out.push_back(*rec);
-    }
-    auto all = store::list_models(c);
-    for (auto it = all.rbegin(); it != all.rend(); ++it) {
-      if (seen.insert(it->version).second) out.push_back(*it);
-    }
-    return out;
-  });
-  log_error("the active model version cannot be loaded; trying the others", {{"version", failed}, {"reason", reason}});
-  for (const auto& rec : candidates) {
-    fs::path dir = rec.dir;
-    if (!dir.is_absolute()) dir = fs::path(config_.data_dir) / dir;
-    try {
-      auto m = load_serving_model(fs::absolute(dir), rec.version);
-      db_->write([&](store::Writer& c) {
-        store::set_active_model(c, rec.version);
-        store::audit(c, "startup", "model.activate", "model:" + rec.version,
-                     {{"fallback_from", failed}, {"reason", reason.substr(0, 500)}});
-      });
-      log_warn("serving a fallback model version", {{"version", rec.version}, {"instead_of", failed}});
-      return m;
-    } catch (const std::exception& e) {
-      log_warn("fallback version cannot be loaded either", {{"version", rec.version}, {"reason", e.what()}});
-    }
-  }
-  throw Error(ErrorKind::kUnavailable, "active version '" + failed + "' cannot be loaded (" + reason +
-                                           ") and no other stored version loads");
+  if (plans_) plans_->stop();
 }
 
 void App::start_model_load() {
-  wait_model_load();
-  loader_ = std::thread([this] {
-    std::string version;
-    try {
-      bool from_store = false;
-      auto dir = fs::absolute(resolve_model_dir(version, from_store));
-      auto t0 = std::chrono::steady_clock::now();
-      std::shared_ptr<const ServingModel> m;
-      try {
-        m = load_serving_model(dir, version);
-      } catch (const std::exception& e) {
-        if (!from_store) throw;  // --model or the default: what the operator asked for, or nothing
-        m = load_fallback(version, e.what());
-        version = m->version;
-        dir = m->dir;
-      }
-      if (!from_store) {
-        // Register the version (the bundled default or --model) so that fine-tunes have
-        // a parent and a rollback target.
-        db_->write([&](store::Writer& c) {
-          if (!store::get_model(c, version)) {
-            store::ModelRecord rec;
-            rec.version = version;
-            rec.dir = dir.string();
-            rec.card = m->card();
-            store::insert_model(c, rec);
-          }
-          auto act = store::active_model(c);
-          if (!act || act->version != version) {
-            store::set_active_model(c, version);
-            store::audit(c, "startup", "model.activate", "model:" + version, {{"dir", dir.string()}});
-          }
-        });
-      }
-      {
-        std::lock_guard lock(bank_mu_);
-        m = m->with_bank(bank_for(*m, false));
-        publish(m);
-      }
-      double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      {
-        std::lock_guard lock(state_mu_);
-        model_error_.clear();
-      }
-      log_info("model loaded", {{"version", version}, {"dir", dir.string()}, {"ms", ms}});
-    } catch (const std::exception& e) {
-      std::lock_guard lock(state_mu_);
-      model_error_ = std::string("no model loaded: ") + e.what();
-      log_warn("model not loaded", {{"reason", e.what()}});
-    }
-    jobs_->start();
-  });
+  models_->start_load([this] { jobs_->start(); });
 }
 
-void App::wait_model_load() {
-  if (loader_.joinable()) loader_.join();
-}
+void App::wait_model_load() { models_->wait_load(); }
 
 store::WriteProbe App::storage_state() {
   // /readyz and /metrics may be polled often: probed at most every 5 s while writes work,
@@ -372,9 +211,7 @@ store::WriteProbe App::storage_state() {
 
 std::string App::not_ready_reason() const {
   if (draining_) return "draining: shutting down";
-  std::lock_guard lock(state_mu_);
-  if (!model_.get()) return model_error_;
-  return "";
+  return models_->load_error();
 }
 
 namespace {
@@ -488,8 +325,8 @@ void App::register_service_routes() {
                  if (!reason.empty()) return error_response(503, "overloaded", reason);
                  // A full disk degrades the store, not planning: still ready (SECURITY.md,
                  // "Operations"), with the condition named for the operator.
-                 auto m = model_.get();
-                 nlohmann::json j = {{"status", "ready"}, {"model_version", m->version},
+                 auto m = models_->current();
+                 nlohmann::json j = {{"status", "ready"}, {"model_version", m ? m->version : std::string()},
                                      {"store", store.full() ? "full" : "ok"}};
                  if (store.full()) {
                    j["store_message"] = "the data directory " + config_.data_dir + " is full (" + store.message +
@@ -503,7 +340,6 @@ void App::register_service_routes() {
   router_.add({"GET", "/v1/openapi.json", Role::kNone, "openapi", [](Request&) {
                  return Response::text(openapi_spec(), "application/json");
                }});
-  register_web_routes(*this, config_.web_dir);  // the operator console (web/)
 }
 
 }  // namespace olivia::server

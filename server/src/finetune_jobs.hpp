@@ -1,5 +1,5 @@
 // What the fine-tuning jobs (job_llu_update.cpp, job_train.cpp) share besides the
-// commit of their result (finetune_commit.cpp): the store's image-caption pairs loaded
+// commit of their result (ModelService::commit_finetuned): the store's image-caption pairs loaded
 // for the encoders, and a job's fine-tuning settings.
 #pragma once
 
@@ -8,7 +8,9 @@
 #include <vector>
 
 #include "olivia/model/finetune.hpp"
-#include "olivia/server/app.hpp"
+#include "olivia/server/config.hpp"
+#include "olivia/server/engine.hpp"
+#include "olivia/store/blobs.hpp"
 #include "olivia/store/captions.hpp"
 
 namespace olivia::server {
@@ -22,7 +24,7 @@ struct PairSet {
 
 // The pairs whose blobs can be read (a deleted blob drops its pair), preprocessed and
 // tokenised as the serving model `m` does.
-PairSet load_pairs(const App& app, const ServingModel& m,
+PairSet load_pairs(const store::BlobStore& blobs, const ServingModel& m,
                    const std::vector<store::TrainingPair>& pairs);
 
 // The fine-tuning settings of a job: the shared defaults (model/finetune.hpp), with the

@@ -1,23 +1,23 @@
 // The llu_update job (paper IV-A.2): Eq. 4 on the buffer batch |B| (SC-CLIP's F_I and
 // F_T fine-tuned on the newly captioned images), the quality gate on the batch and on a
-// held-out probe of earlier images, then the commit (finetune_commit.cpp): a new
+// held-out probe of earlier images, then the commit (ModelService::commit_finetuned): a new
 // version, D_T rebuilt, the hot swap.
 #include <algorithm>
 #include <random>
 
 #include "finetune_jobs.hpp"
 #include "olivia/model/pipeline.hpp"
-#include "olivia/server/app.hpp"
+#include "olivia/server/job_service.hpp"
 
 namespace olivia::server {
 
-nlohmann::json App::run_llu_update(JobContext& ctx) {
-  const FinetuneStart from = begin_finetune();
+nlohmann::json JobService::run_llu_update(JobContext& ctx) {
+  const ModelService::FinetuneStart from = models_.begin_finetune();
   const auto& parent = from.parent;
   const auto& params = ctx.job().params;
   std::vector<store::TrainingPair> batch_pairs;
   std::vector<store::TrainingPair> probe_pairs;
-  db_->read([&](store::Reader& c) {
+  db_.read([&](store::Reader& c) {
     if (params.contains("image_ids") && params["image_ids"].is_array()) {
       std::vector<std::int64_t> ids;
       for (const auto& v : params["image_ids"]) {
@@ -39,8 +39,8 @@ nlohmann::json App::run_llu_update(JobContext& ctx) {
   ctx.step(0.02, 0);
 
   auto clip = std::make_shared<model::ClipModel>(parent->pipeline->clip());  // a private, trainable copy of F_I and F_T
-  const PairSet batch = load_pairs(*this, *parent, batch_pairs);
-  const PairSet probe = load_pairs(*this, *parent, probe_pairs);
+  const PairSet batch = load_pairs(blobs_, *parent, batch_pairs);
+  const PairSet probe = load_pairs(blobs_, *parent, probe_pairs);
   if (batch.n() < 2)
     throw Error(ErrorKind::kConflict, "llu_update: fewer than 2 batch images are readable");
   const model::RetrievalScore before_batch = model::evaluate_retrieval(*clip, batch.pairs);
@@ -83,7 +83,7 @@ nlohmann::json App::run_llu_update(JobContext& ctx) {
   }
   ctx.step(0.82, steps, loss);
 
-  commit_finetuned(ctx, from, *clip, metrics, batch.image_ids, "llu_update");
+  models_.commit_finetuned(ctx.job().id, [&] { ctx.check(); }, from, *clip, metrics, batch.image_ids, "llu_update");
   return metrics;
 }
 

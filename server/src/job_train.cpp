@@ -9,16 +9,16 @@
 #include "finetune_jobs.hpp"
 #include "olivia/model/pipeline.hpp"
 #include "olivia/model/optim.hpp"
-#include "olivia/server/app.hpp"
+#include "olivia/server/job_service.hpp"
 
 namespace olivia::server {
 
-nlohmann::json App::run_train(JobContext& ctx) {
-  const FinetuneStart from = begin_finetune();
+nlohmann::json JobService::run_train(JobContext& ctx) {
+  const ModelService::FinetuneStart from = models_.begin_finetune();
   const auto& parent = from.parent;
   const auto& params = ctx.job().params;
   std::vector<store::TrainingPair> pairs;
-  pairs = db_->read([](store::Reader& r) {
+  pairs = db_.read([](store::Reader& r) {
     return store::training_pairs_with_status(
         r, {store::ImageStatus::kCaptioned, store::ImageStatus::kTrained});
   });
@@ -36,8 +36,8 @@ nlohmann::json App::run_train(JobContext& ctx) {
       pairs.begin() + static_cast<std::ptrdiff_t>(held), pairs.end());
   ctx.step(0.02, 0);
   auto clip = std::make_shared<model::ClipModel>(parent->pipeline->clip());  // a private, trainable copy
-  const PairSet train = load_pairs(*this, *parent, train_pairs);
-  const PairSet probe = load_pairs(*this, *parent, held_pairs);
+  const PairSet train = load_pairs(blobs_, *parent, train_pairs);
+  const PairSet probe = load_pairs(blobs_, *parent, held_pairs);
   if (train.n() < 2 || probe.n() < 2)
     throw Error(ErrorKind::kConflict, "train: too few readable images");
   const model::RetrievalScore before = model::evaluate_retrieval(*clip, probe.pairs);
@@ -90,7 +90,7 @@ nlohmann::json App::run_train(JobContext& ctx) {
                     metrics.dump());
   }
   ctx.step(0.82, step, loss);
-  commit_finetuned(ctx, from, *clip, metrics, train.image_ids, "train");
+  models_.commit_finetuned(ctx.job().id, [&] { ctx.check(); }, from, *clip, metrics, train.image_ids, "train");
   return metrics;
 }
 

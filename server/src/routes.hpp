@@ -1,14 +1,34 @@
-// Route registration, one function per concern (each in its routes_*.cpp).
+// Route registration, one function per concern (each in its routes_*.cpp). Each gets
+// the one service its handlers call, and the config for its limits; none sees the App.
 #pragma once
 
-#include "olivia/server/app.hpp"
+#include <atomic>
+
+#include "olivia/server/auth.hpp"
+#include "olivia/server/config.hpp"
+#include "olivia/server/curation_service.hpp"
+#include "olivia/server/http_types.hpp"
+#include "olivia/server/job_service.hpp"
+#include "olivia/server/metrics.hpp"
+#include "olivia/server/model_service.hpp"
+#include "olivia/server/plan_service.hpp"
+#include "olivia/store/records.hpp"
 
 namespace olivia::server {
 
-void register_plan_routes(App& app);      // plan, retrieve, embed (routes_plan.cpp)
-void register_curation_routes(App& app);  // images, captions, teacher, bank (routes_curation.cpp)
-void register_job_routes(App& app);       // jobs and their events (routes_jobs.cpp)
-void register_admin_routes(App& app);     // models, tokens, audit (routes_models.cpp)
+// plan, retrieve, embed (routes_plan.cpp); stage timings into `metrics`
+void register_plan_routes(Router& router, PlanService& plans, const ServerConfig& config, Metrics& metrics);
+// images, captions, the teacher, the bank (routes_curation.cpp); `auth` says whether
+// callers have identities (a caption's "operator:NAME" must then be the caller)
+void register_curation_routes(Router& router, CurationService& curation, const ServerConfig& config,
+                              const TokenAuth& auth);
+// jobs and their events (routes_jobs.cpp); streams end when `draining` is set
+void register_job_routes(Router& router, JobService& jobs, const ServerConfig& config,
+                         const std::atomic<bool>& draining);
+// model versions: list, get, activate (routes_models.cpp)
+void register_model_routes(Router& router, ModelService& models);
+// tokens, the audit log, whoami (routes_admin.cpp)
+void register_admin_routes(Router& router, TokenAuth& auth, store::Database& db, const ServerConfig& config);
 
 // Lists ask the store for one row more than the page holds: that row only says that
 // another page follows (so a page that is exactly full, with nothing after it, gets no

@@ -4,7 +4,9 @@
 #include <sstream>
 
 #include "inputs.hpp"
-#include "olivia/model/pipeline.hpp"
+#include "olivia/server/auth.hpp"
+#include "olivia/server/curation_service.hpp"
+#include "olivia/store/storage.hpp"
 #include "routes.hpp"
 
 namespace olivia::server {
@@ -12,6 +14,14 @@ namespace olivia::server {
 namespace {
 
 constexpr std::size_t kMaxLong = 8192, kMaxShort = 2048, kMaxSource = 128;
+
+// What the handlers use: the curation service, the config's limits, and whether the
+// daemon requires tokens (then a caption's "operator:NAME" must be the caller).
+struct CurationRoutes {
+  CurationService& curation;
+  const ServerConfig& config;
+  const TokenAuth& auth;
+};
 
 std::optional<std::string> query_enum(const Request& req, const char* name, std::initializer_list<const char*> allowed) {
   auto v = req.query_param(name);
@@ -24,67 +34,18 @@ std::optional<std::string> query_enum(const Request& req, const char* name, std:
   bad_request(std::string(name) + ": '" + v->substr(0, 40) + "' is not one of " + list);
 }
 
-store::ImageRecord image_or_404(App& app, std::int64_t id) {
-  auto img = app.db().read([&](store::Reader& c) { return store::get_image(c, id); });
-  if (!img) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
-  return *img;
-}
-
-// A validated upload without its pixels: what storing it needs (the decoded frame is
-// dropped as soon as it is embedded, so a batch never holds more than one).
-struct CheckedUpload {
-  std::string bytes, sha256, mime;
-  int width = 0, height = 0;
-  std::vector<float> embedding;  // empty when no model is loaded
-};
-
-CheckedUpload check_upload(App& app, std::string bytes, const std::string& name) {
-  const auto m = app.model().get();
-  auto u = decode_image_upload(std::move(bytes), name, app.config(), m ? m->image_size() : 0);
-  CheckedUpload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.width, u.height, {}};
-  if (m) {
-    const auto e = with_field(name, [&] { return m->pipeline->embed_image(u.rgb); });
-    out.embedding.assign(e.data(), e.data() + e.size());
-  }
-  return out;
-}
-
-// Stores one checked upload; returns (record, created).
-std::pair<store::ImageRecord, bool> store_upload(App& app, const CheckedUpload& u,
-                                                 const std::optional<std::string>& robot, const std::string& origin,
-                                                 const std::string& actor) {
-  if (auto existing = app.db().read([&](store::Reader& c) { return store::find_image_by_sha(c, u.sha256); })) {
-    return {*existing, false};
-  }
-  store::NewImage ni;
-  ni.sha256 = u.sha256;
-  ni.mime = u.mime;
-  ni.width = u.width;
-  ni.height = u.height;
-  ni.bytes = static_cast<std::int64_t>(u.bytes.size());
-  ni.robot_id = robot;
-  ni.origin = origin;
-  ni.embedding = u.embedding;
-  app.blobs().put(u.sha256, u.bytes);  // durable before the row that names it
-  return app.db().write([&](store::Writer& c) {
-    auto [id, created] = store::insert_image(c, ni);
-    if (created) store::audit(c, actor, "image.create", "image:" + std::to_string(id), {{"sha256", u.sha256}});
-    return std::make_pair(*store::get_image(c, id), created);
-  });
-}
-
-Response list_images(App& app, Request& req) {
+Response list_images(CurationRoutes& r, Request& req) {
   store::ImageFilter f;
   if (auto s = query_enum(req, "status", {"buffered", "captioned", "trained", "rejected"})) {
     f.status = store::parse_image_status(*s);
   }
   if (auto r = req.query_param("robot_id"); r && !r->empty()) f.robot_id = *r;
-  const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Reader& c) { return store::list_images(c, f, one_more(p)); });
+  const auto p = page_from(req, r.config.max_list_limit);
+  auto items = r.curation.list_images(f, one_more(p));
   return Response::json(page_json("images", items, p));
 }
 
-Response upload_images(App& app, Request& req) {
+Response upload_images(CurationRoutes& r, Request& req) {
   std::vector<std::pair<std::string, std::string>> blobs;  // (field name, bytes)
   std::optional<std::string> robot;
   if (req.is_multipart()) {
@@ -112,17 +73,17 @@ Response upload_images(App& app, Request& req) {
     }
   }
   if (blobs.empty()) bad_request("images: missing (give \"image\", \"images\" or multipart parts)");
-  if (blobs.size() > static_cast<std::size_t>(app.config().max_batch)) {
-    throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
+  if (blobs.size() > static_cast<std::size_t>(r.config.max_batch)) {
+    throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(r.config.max_batch));
   }
   // Validate every image before storing any; each decoded frame is embedded and
   // dropped before the next is decoded.
-  std::vector<CheckedUpload> ups;
-  for (auto& [name, bytes] : blobs) ups.push_back(check_upload(app, std::move(bytes), name));
+  std::vector<CurationService::Upload> ups;
+  for (auto& [name, bytes] : blobs) ups.push_back(r.curation.check_upload(std::move(bytes), name));
   nlohmann::json out = nlohmann::json::array();
   bool any_created = false;
   for (auto& u : ups) {
-    auto [rec, created] = store_upload(app, u, robot, "upload", req.actor);
+    auto [rec, created] = r.curation.store_upload(u, robot, "upload", req.actor);
     any_created = any_created || created;
     auto j = rec.to_json();
     j["created"] = created;
@@ -131,57 +92,28 @@ Response upload_images(App& app, Request& req) {
   return Response::json({{"images", out}}, any_created ? 201 : 200);
 }
 
-Response get_image(App& app, Request& req) {
-  const auto id = id_param(req);
-  auto [img, caps] = app.db().read([&](store::Reader& c) {
-    auto i = store::get_image(c, id);
-    store::CaptionFilter f;
-    f.image_id = id;
-    return std::make_pair(i, i ? store::list_captions(c, f, {1000, std::nullopt}) : std::vector<store::CaptionRecord>{});
-  });
-  if (!img) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
-  auto j = img->to_json();
+Response get_image(CurationRoutes& r, Request& req) {
+  auto [img, caps] = r.curation.image_with_captions(id_param(req));
+  auto j = img.to_json();
   j["captions"] = nlohmann::json::array();
   for (const auto& c : caps) j["captions"].push_back(c.to_json());
   return Response::json(j);
 }
 
-Response image_content(App& app, Request& req) {
-  const auto img = image_or_404(app, id_param(req));
-  std::string bytes;
-  try {
-    bytes = app.blobs().get(img.sha256);
-  } catch (const Error&) {
-    throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(img.id) + ": its bytes are missing");
-  }
-  auto r = Response::text(std::move(bytes), img.mime);
-  r.headers.emplace_back("Cache-Control", "private, max-age=86400, immutable");
-  return r;
+Response image_content(CurationRoutes& r, Request& req) {
+  const auto img = r.curation.image(id_param(req));
+  auto res = Response::text(r.curation.image_bytes(img), img.mime);
+  res.headers.emplace_back("Cache-Control", "private, max-age=86400, immutable");
+  return res;
 }
 
-Response delete_image(App& app, Request& req) {
+Response delete_image(CurationRoutes& r, Request& req) {
   const auto id = id_param(req);
-  std::vector<std::int64_t> caption_ids;
-  std::string sha;
-  app.db().write([&](store::Writer& c) {
-    auto img = store::get_image(c, id);
-    if (!img) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
-    sha = img->sha256;
-    store::CaptionFilter f;
-    f.image_id = id;
-    for (const auto& cap : store::list_captions(c, f, {100000, std::nullopt})) caption_ids.push_back(cap.id);
-    store::delete_image(c, id);
-    store::audit(c, req.actor, "image.delete", "image:" + std::to_string(id), {{"sha256", sha}, {"captions", caption_ids}});
-  });
-  app.blobs().remove(sha);
-  for (auto cid : caption_ids) app.caption_changed(cid);
+  r.curation.delete_image(id, req.actor);
   return Response::json({{"deleted", id}});
 }
 
-struct CaptionInput {
-  std::string long_text, short_text, source;
-  store::CaptionStatus status = store::CaptionStatus::kPending;
-};
+using CaptionInput = CurationService::NewCaption;
 
 // `tokens`: the daemon requires tokens, so the caller has an identity. Then
 // "operator:NAME" must name the caller's own token (nobody captions in another's name);
@@ -210,21 +142,13 @@ CaptionInput caption_input(const nlohmann::json& j, const std::string& actor, bo
   return in;
 }
 
-Response add_caption(App& app, Request& req) {
+Response add_caption(CurationRoutes& r, Request& req) {
   const auto id = id_param(req);
-  const auto in = caption_input(json_body(req), req.actor, app.auth().enabled(), "");
-  auto rec = app.db().write([&](store::Writer& c) {
-    if (!store::get_image(c, id)) throw HttpError(ErrorKind::kNotFound, "image " + std::to_string(id) + " does not exist");
-    auto r = store::insert_caption(c, id, in.long_text, in.short_text, in.source, in.status, req.actor);
-    store::audit(c, req.actor, "caption.create", "caption:" + std::to_string(r.id),
-                 {{"image_id", id}, {"status", r.status}, {"source", r.source}});
-    return r;
-  });
-  app.caption_changed(rec.id);
-  return Response::json(rec.to_json(), 201);
+  const auto in = caption_input(json_body(req), req.actor, r.auth.enabled(), "");
+  return Response::json(r.curation.add_caption(id, in, req.actor).to_json(), 201);
 }
 
-Response import_captions(App& app, Request& req) {
+Response import_captions(CurationRoutes& r, Request& req) {
   if (req.body.empty()) bad_request("body: empty; expected JSONL, one caption a line");
   // The cap is checked before any line is stored: a refused import leaves nothing behind.
   constexpr long kMaxLines = 100000;
@@ -241,32 +165,22 @@ Response import_captions(App& app, Request& req) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
     const std::string prefix = "line " + std::to_string(n) + ": ";
-    nlohmann::json r = {{"line", n}};
+    nlohmann::json row = {{"line", n}};
     try {
       auto j = parse_request_json(line, prefix + "JSON");
       if (!j.is_object()) bad_request(prefix + "not a JSON object");
-      const auto cap = caption_input(j, req.actor, app.auth().enabled(), prefix);
+      const auto cap = caption_input(j, req.actor, r.auth.enabled(), prefix);
       std::optional<std::int64_t> image_id;
       std::string sha;
       if (field(j, "image_id")) image_id = int_field(j, "image_id", prefix + "image_id", true, 1, INT64_MAX);
       if (field(j, "image_sha256")) sha = str_field(j, "image_sha256", prefix + "image_sha256", true, 64);
       if (!image_id && sha.empty()) bad_request(prefix + "image_id: missing (give image_id or image_sha256)");
-      auto [rec, is_new] = app.db().write([&](store::Writer& c) {
-        std::optional<store::ImageRecord> img = image_id ? store::get_image(c, *image_id) : store::find_image_by_sha(c, sha);
-        if (!img) throw HttpError(ErrorKind::kNotFound, prefix + "image " + (image_id ? std::to_string(*image_id) : sha) + " does not exist");
-        if (auto existing = store::find_caption(c, img->id, cap.long_text, cap.short_text, cap.source)) {
-          return std::make_pair(*existing, false);
-        }
-        auto rc = store::insert_caption(c, img->id, cap.long_text, cap.short_text, cap.source, cap.status, req.actor);
-        store::audit(c, req.actor, "caption.import", "caption:" + std::to_string(rc.id),
-                     {{"image_id", img->id}, {"status", rc.status}, {"source", rc.source}});
-        return std::make_pair(rc, true);
-      });
-      r["ok"] = true;
-      r["caption_id"] = rec.id;
-      r["image_id"] = rec.image_id;
-      r["created"] = is_new;
-      r["status"] = rec.status;
+      auto [rec, is_new] = r.curation.import_caption(image_id, sha, cap, req.actor, prefix);
+      row["ok"] = true;
+      row["caption_id"] = rec.id;
+      row["image_id"] = rec.image_id;
+      row["created"] = is_new;
+      row["status"] = rec.status;
       ++ok;
       if (is_new) {
         ++created;
@@ -275,16 +189,16 @@ Response import_captions(App& app, Request& req) {
     } catch (const store::StorageFullError&) {
       // A full disk fails every later line too: the whole import answers 507 (App::handle).
       // The lines before it are stored; the import is idempotent, so it can be sent again.
-      app.captions_changed(changed);
+      r.curation.captions_changed(changed);
       throw;
     } catch (const Error& e) {
       auto er = error_response(e.kind(), e.what());
-      r["ok"] = false;
-      r["error"] = nlohmann::json::parse(er.body)["error"];
+      row["ok"] = false;
+      row["error"] = nlohmann::json::parse(er.body)["error"];
     }
-    results.push_back(std::move(r));
+    results.push_back(std::move(row));
   }
-  app.captions_changed(changed);  // D_T updated once for the whole import
+  r.curation.captions_changed(changed);  // D_T updated once for the whole import
   return Response::json({{"lines", results.size()}, {"ok", ok}, {"created", created},
                          {"failed", static_cast<int>(results.size()) - ok}, {"results", results}},
                         created > 0 ? 201 : 200);
@@ -304,52 +218,33 @@ store::CaptionFilter caption_filter(const Request& req) {
   return f;
 }
 
-Response list_captions(App& app, Request& req) {
+Response list_captions(CurationRoutes& r, Request& req) {
   const auto f = caption_filter(req);
-  const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Reader& c) { return store::list_captions(c, f, one_more(p)); });
+  const auto p = page_from(req, r.config.max_list_limit);
+  auto items = r.curation.list_captions(f, one_more(p));
   return Response::json(page_json("captions", items, p));
 }
 
-Response export_captions(App& app, Request& req) {
-  const auto f = caption_filter(req);
-  std::string out;
-  app.db().read([&](store::Reader& c) {
-    store::Page p{1000, std::nullopt};
-    for (;;) {
-      auto items = store::list_captions(c, f, one_more(p));
-      for (const auto& cap : items) {
-        auto j = cap.to_json();
-        if (auto img = store::get_image(c, cap.image_id)) j["image_sha256"] = img->sha256;
-        j["revisions"] = store::caption_revisions(c, cap.id).size();
-        out += j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
-      }
-      if (static_cast<int>(items.size()) < p.limit) break;
-      p.cursor = items.back().id;
-    }
-  });
-  auto r = Response::text(std::move(out), "application/x-ndjson");
-  r.headers.emplace_back("Content-Disposition", "attachment; filename=\"captions.jsonl\"");
-  return r;
+Response export_captions(CurationRoutes& r, Request& req) {
+  auto res = Response::text(r.curation.export_captions(caption_filter(req)), "application/x-ndjson");
+  res.headers.emplace_back("Content-Disposition", "attachment; filename=\"captions.jsonl\"");
+  return res;
 }
 
-nlohmann::json caption_with_revisions(App& app, std::int64_t id) {
-  auto [cap, revs] = app.db().read([&](store::Reader& c) {
-    return std::make_pair(store::get_caption(c, id), store::caption_revisions(c, id));
-  });
-  if (!cap) throw HttpError(ErrorKind::kNotFound, "caption " + std::to_string(id) + " does not exist");
-  auto j = cap->to_json();
+nlohmann::json caption_with_revisions(CurationRoutes& r, std::int64_t id) {
+  auto [cap, revs] = r.curation.caption_with_revisions(id);
+  auto j = cap.to_json();
   j["revisions"] = nlohmann::json::array();
-  for (const auto& r : revs) {
-    j["revisions"].push_back({{"revision", r.revision}, {"long", r.long_text}, {"short", r.short_text},
-                              {"status", r.status}, {"editor", r.editor}, {"at", r.at}});
+  for (const auto& v : revs) {
+    j["revisions"].push_back({{"revision", v.revision}, {"long", v.long_text}, {"short", v.short_text},
+                              {"status", v.status}, {"editor", v.editor}, {"at", v.at}});
   }
   return j;
 }
 
-Response get_caption(App& app, Request& req) { return Response::json(caption_with_revisions(app, id_param(req))); }
+Response get_caption(CurationRoutes& r, Request& req) { return Response::json(caption_with_revisions(r, id_param(req))); }
 
-Response patch_caption(App& app, Request& req) {
+Response patch_caption(CurationRoutes& r, Request& req) {
   const auto id = id_param(req);
   const auto j = json_body(req);
   store::CaptionEdit e;
@@ -367,78 +262,41 @@ Response patch_caption(App& app, Request& req) {
   if ((e.long_text && e.long_text->empty()) || (e.short_text && e.short_text->empty())) {
     bad_request(e.long_text && e.long_text->empty() ? "long: must not be empty" : "short: must not be empty");
   }
-  app.db().write([&](store::Writer& c) {
-    auto before = store::get_caption(c, id);
-    if (!before) throw HttpError(ErrorKind::kNotFound, "caption " + std::to_string(id) + " does not exist");
-    auto after = store::update_caption(c, id, e, req.actor);
-    std::string action = "caption.edit";
-    if (after.status != before->status) {
-      action = after.status == store::CaptionStatus::kAccepted   ? "caption.accept"
-               : after.status == store::CaptionStatus::kRejected ? "caption.reject"
-                                                                 : "caption.reopen";
-    }
-    store::audit(c, req.actor, action, "caption:" + std::to_string(id),
-                 {{"revision", after.revision}, {"from", before->status}, {"to", after.status}});
-  });
-  app.caption_changed(id);
-  return Response::json(caption_with_revisions(app, id));
+  r.curation.edit_caption(id, e, req.actor);
+  return Response::json(caption_with_revisions(r, id));
 }
 
 // A teacher_run job (teacher.hpp): 202 with the job, as POST /v1/jobs answers one; one
 // at a time, as POST /v1/jobs refuses a duplicate.
-Response teacher_run(App& app, Request& req) {
-  if (!app.teacher()) {
-    throw HttpError(ErrorKind::kConflict, "no teacher is configured (--teacher-url); operators caption instead");
-  }
+Response teacher_run(CurationRoutes& r, Request& req) {
   const nlohmann::json j = req.body.empty() ? nlohmann::json::object() : json_body(req);
-  const auto params = teacher_run_params(app.db(), j, app.config().llu_batch);
-  auto job = app.db().write([&](store::Writer& c) {
-    if (store::job_pending(c, "teacher_run")) {
-      throw HttpError(ErrorKind::kConflict, "a teacher_run job is already queued or running");
-    }
-    const auto id = store::enqueue_job(c, "teacher_run", params);
-    store::audit(c, req.actor, "job.create", "job:" + std::to_string(id),
-                 {{"kind", "teacher_run"}, {"images", params["image_ids"].size()}, {"source", app.teacher()->source()}});
-    return *store::get_job(c, id);
-  });
-  app.jobs().wake();
-  return Response::json(job.to_json(), 202);
+  return Response::json(r.curation.teacher_run(j, req.actor).to_json(), 202);
 }
 
-Response get_bank(App& app, Request&) {
-  const auto m = app.serving();
-  std::size_t seeds = 0;
-  for (std::size_t i = 0; i < m->bank->size(); ++i) seeds += m->bank->meta(i).caption_id ? 0 : 1;
+Response get_bank(CurationRoutes& r, Request&) {
+  const auto b = r.curation.bank();
   // The bank is always the served version's own (embedded with its F_T).
-  return Response::json({{"model_version", m->version},
-                         {"bank_version", m->version},
-                         {"size", m->bank->size()},
-                         {"seed", seeds},
-                         {"accepted", m->bank->size() - seeds},
-                         {"dim", m->embed_dim()}});
+  return Response::json({{"model_version", b.model_version},
+                         {"bank_version", b.model_version},
+                         {"size", b.size},
+                         {"seed", b.seeds},
+                         {"accepted", b.size - b.seeds},
+                         {"dim", b.dim}});
 }
 
-Response rebuild_bank(App& app, Request& req) {
-  auto job = app.db().write([&](store::Writer& c) {
-    // One rebuild at a time, as POST /v1/jobs refuses a duplicate: a second would redo
-    // the same work (500 queued in 0.2 s were seen).
-    if (store::job_pending(c, "rebuild_bank")) {
-      throw HttpError(ErrorKind::kConflict, "a rebuild_bank job is already queued or running");
-    }
-    const auto id = store::enqueue_job(c, "rebuild_bank", nlohmann::json::object());
-    store::audit(c, req.actor, "job.create", "job:" + std::to_string(id), {{"kind", "rebuild_bank"}});
-    return *store::get_job(c, id);
-  });
-  app.jobs().wake();
-  return Response::json({{"job", job.to_json()}}, 202);
+// One rebuild at a time, as POST /v1/jobs refuses a duplicate: a second would redo the
+// same work (JobService::create).
+Response rebuild_bank(CurationRoutes& r, Request& req) {
+  return Response::json({{"job", r.curation.rebuild_bank(req.actor).to_json()}}, 202);
 }
 
 }  // namespace
 
-void register_curation_routes(App& app) {
-  App* a = &app;
-  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(App&, Request&)) {
-    app.add_route({method, path, Role::kOperator, name, [a, fn](Request& r) { return fn(*a, r); }});
+void register_curation_routes(Router& router, CurationService& curation, const ServerConfig& config,
+                              const TokenAuth& auth) {
+  auto r = std::make_shared<CurationRoutes>(CurationRoutes{curation, config, auth});
+  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(CurationRoutes&, Request&)) {
+    router.add({method, path, Role::kOperator, name, [r, fn](Request& q) { return fn(*r, q); }});
   };
   add("GET", "/v1/images", "images_list", list_images);
   add("POST", "/v1/images", "images_upload", upload_images);

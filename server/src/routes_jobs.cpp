@@ -3,19 +3,28 @@
 #include <thread>
 
 #include "inputs.hpp"
+#include "olivia/server/job_service.hpp"
 #include "routes.hpp"
 
 namespace olivia::server {
 
 namespace {
 
-store::JobRecord job_or_404(App& app, std::int64_t id) {
-  auto j = app.db().read([&](store::Reader& c) { return store::get_job(c, id); });
+// What the handlers use: the job service, the config's limits, and whether the daemon
+// is draining (event streams end then).
+struct JobRoutes {
+  JobService& jobs;
+  const ServerConfig& config;
+  const std::atomic<bool>& draining;
+};
+
+store::JobRecord job_or_404(JobRoutes& r, std::int64_t id) {
+  auto j = r.jobs.get(id);
   if (!j) throw HttpError(ErrorKind::kNotFound, "job " + std::to_string(id) + " does not exist");
   return *j;
 }
 
-Response create_job(App& app, Request& req) {
+Response create_job(JobRoutes& r, Request& req) {
   const auto j = json_body(req);
   const auto kind = str_field(j, "kind", "kind", true, 32);
   if (!store::valid_job_kind(kind)) bad_request("kind: expected llu_update, rebuild_bank, train or teacher_run");
@@ -47,27 +56,12 @@ Response create_job(App& app, Request& req) {
       }
     }
   }
-  if (kind == "teacher_run") {
-    // The same job POST /v1/teacher:run queues: params {"image_ids"} or {"limit"}, the
-    // images chosen now.
-    if (!app.teacher()) {
-      throw HttpError(ErrorKind::kConflict, "kind: no teacher is configured (--teacher-url); operators caption instead");
-    }
-    params = teacher_run_params(app.db(), params, app.config().llu_batch);
-  }
-  auto job = app.db().write([&](store::Writer& c) {
-    if (store::job_pending(c, kind)) {
-      throw HttpError(ErrorKind::kConflict, "kind: a " + kind + " job is already queued or running");
-    }
-    const auto id = store::enqueue_job(c, kind, params);
-    store::audit(c, req.actor, "job.create", "job:" + std::to_string(id), {{"kind", kind}});
-    return *store::get_job(c, id);
-  });
-  app.jobs().wake();
-  return Response::json(job.to_json(), 201);
+  // teacher_run: the same job POST /v1/teacher:run queues, params {"image_ids"} or
+  // {"limit"}, the images chosen when it is created (JobService::create).
+  return Response::json(r.jobs.create(kind, params, req.actor).to_json(), 201);
 }
 
-Response list_jobs(App& app, Request& req) {
+Response list_jobs(JobRoutes& r, Request& req) {
   store::JobFilter f;
   if (auto s = req.query_param("state"); s && !s->empty()) {
     f.state = store::parse_job_state(*s);
@@ -77,20 +71,20 @@ Response list_jobs(App& app, Request& req) {
     if (!store::valid_job_kind(*k)) bad_request("kind: expected llu_update, rebuild_bank, train or teacher_run");
     f.kind = *k;
   }
-  const auto p = page_from(req, app.config().max_list_limit);
-  auto items = app.db().read([&](store::Reader& c) { return store::list_jobs(c, f, one_more(p)); });
+  const auto p = page_from(req, r.config.max_list_limit);
+  auto items = r.jobs.list(f, one_more(p));
   return Response::json(page_json("jobs", items, p));
 }
 
-Response get_job(App& app, Request& req) { return Response::json(job_or_404(app, id_param(req)).to_json()); }
+Response get_job(JobRoutes& r, Request& req) { return Response::json(job_or_404(r, id_param(req)).to_json()); }
 
 // At most this many event streams at once: each holds an HTTP worker.
 std::atomic<int> g_streams{0};
 
-Response job_events(App& app, Request& req) {
+Response job_events(JobRoutes& jr, Request& req) {
   const auto id = id_param(req);
-  job_or_404(app, id);
-  const int cap = std::max(1, app.config().threads / 4);
+  job_or_404(jr, id);
+  const int cap = std::max(1, jr.config.threads / 4);
   if (g_streams.fetch_add(1) >= cap) {
     g_streams.fetch_sub(1);
     return error_response(429, "overloaded", "too many event streams open (" + std::to_string(cap) + "); poll GET /v1/jobs/{id}");
@@ -102,7 +96,7 @@ Response job_events(App& app, Request& req) {
     ~State() { g_streams.fetch_sub(1); }
   };
   auto st = std::make_shared<State>();
-  App* a = &app;
+  JobRoutes* a = &jr;
   Response r;
   r.content_type = "text/event-stream";
   r.headers.emplace_back("Cache-Control", "no-cache");
@@ -110,14 +104,14 @@ Response job_events(App& app, Request& req) {
   r.stream = [a, id, st](std::string& chunk) -> bool {
     if (st->done) return false;
     for (int polls = 0; polls < 40; ++polls) {  // up to ~10 s per chunk, then a keep-alive comment
-      if (a->draining()) {
+      if (a->draining) {
         chunk = "event: end\ndata: {\"reason\": \"server shutting down\"}\n\n";
         st->done = true;
         return false;
       }
       std::optional<store::JobRecord> job;
       try {
-        job = a->db().read([&](store::Reader& c) { return store::get_job(c, id); });
+        job = a->jobs.get(id);
       } catch (const std::exception&) {
       }
       if (!job) {
@@ -149,29 +143,21 @@ Response job_events(App& app, Request& req) {
   return r;
 }
 
-Response cancel_job(App& app, Request& req) {
-  const auto id = id_param(req);
-  auto state = app.db().write([&](store::Writer& c) {
-    auto before = store::get_job(c, id);
-    if (!before) throw HttpError(ErrorKind::kNotFound, "job " + std::to_string(id) + " does not exist");
-    if (before->finished()) throw HttpError(ErrorKind::kConflict, "job " + std::to_string(id) + " already " + store::to_string(before->state));
-    auto s = store::request_cancel(c, id);
-    store::audit(c, req.actor, "job.cancel", "job:" + std::to_string(id), {{"state", before->state}});
-    return *s;
-  });
-  auto job = job_or_404(app, id);
+Response cancel_job(JobRoutes& r, Request& req) {
+  auto [job, done] = r.jobs.cancel(id_param(req), req.actor);
   auto j = job.to_json();
-  const bool done = state == store::JobState::kCancelled;
   j["cancel"] = done ? "done" : "requested";
   return Response::json(j, done ? 200 : 202);
 }
 
 }  // namespace
 
-void register_job_routes(App& app) {
-  App* a = &app;
-  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(App&, Request&)) {
-    app.add_route({method, path, Role::kOperator, name, [a, fn](Request& r) { return fn(*a, r); }});
+void register_job_routes(Router& router, JobService& jobs, const ServerConfig& config,
+                         const std::atomic<bool>& draining) {
+  // Lives as long as the routes (the router holds the handlers; event streams hold it too).
+  auto r = std::make_shared<JobRoutes>(JobRoutes{jobs, config, draining});
+  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(JobRoutes&, Request&)) {
+    router.add({method, path, Role::kOperator, name, [r, fn](Request& q) { return fn(*r, q); }});
   };
   add("POST", "/v1/jobs", "jobs_create", create_job);
   add("GET", "/v1/jobs", "jobs_list", list_jobs);

@@ -1,7 +1,4 @@
 // POST /v1/plan, /v1/retrieve, /v1/embed/image, /v1/embed/text (robot role).
-#include <pthread.h>
-#include <sched.h>
-
 #include <chrono>
 #include <cmath>
 #include <random>
@@ -10,6 +7,8 @@
 #include "inputs.hpp"
 #include "olivia/model/pipeline.hpp"
 #include "olivia/server/log.hpp"
+#include "olivia/server/metrics.hpp"
+#include "olivia/server/plan_service.hpp"
 #include "routes.hpp"
 
 namespace olivia::server {
@@ -29,40 +28,6 @@ nlohmann::json bank_row_json(const model::TextBank& bank, int index, float simil
           {"caption", bank.caption(i)},
           {"similarity", similarity}};
 }
-
-// Holds the calling thread on one CPU while a plan computes: the slot-th CPU of those
-// the thread may use, so two plans computing at once never share a
-// core, and restores the thread's CPUs afterwards. Unpinned, the cores sat idle part of
-// the time while plans waited: the daemon used 1.74 of 2 CPUs at 8 clients, 1.93 pinned
-// (BENCHMARKS.md). Nothing changes for slot < 0, when the gate has more slots than the
-// thread has CPUs (two plans would share a core while another sat free), or when a call
-// fails.
-class CpuPin {
- public:
-  CpuPin(int slot, int slots) {
-    if (slot < 0 || pthread_getaffinity_np(pthread_self(), sizeof saved_, &saved_) != 0) return;
-    const int n = CPU_COUNT(&saved_);
-    if (n < 2 || slots > n) return;
-    int want = slot;
-    for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu) {
-      if (!CPU_ISSET(cpu, &saved_) || want-- > 0) continue;
-      cpu_set_t one;
-      CPU_ZERO(&one);
-      CPU_SET(cpu, &one);
-      pinned_ = pthread_setaffinity_np(pthread_self(), sizeof one, &one) == 0;
-      break;
-    }
-  }
-  ~CpuPin() {
-    if (pinned_) pthread_setaffinity_np(pthread_self(), sizeof saved_, &saved_);
-  }
-  CpuPin(const CpuPin&) = delete;
-  CpuPin& operator=(const CpuPin&) = delete;
-
- private:
-  cpu_set_t saved_{};
-  bool pinned_ = false;
-};
 
 struct GoalIn {
   std::array<float, 3> pose{0, 0, 0};
@@ -173,65 +138,55 @@ nlohmann::json vec_json(const model::RowVec& v) {
   return a;
 }
 
+// What the handlers use: the plan service and the limits of the config; the stage
+// timings go to the metrics.
+struct PlanRoutes {
+  PlanService& plans;
+  const ServerConfig& config;
+  Metrics& metrics;
+};
+
 // Every route that runs the encoders or the planner holds a slot of the admission gate
 // while it computes (one per core), so embed and retrieve calls cannot take the CPU
 // from plans around it.
-Response gate_full(App& app) {
+Response gate_full(const PlanRoutes& r) {
   return error_response(429, "overloaded",
-                        "plan queue is full (--plan-queue " + std::to_string(app.config().plan_queue_depth) +
+                        "plan queue is full (--plan-queue " + std::to_string(r.config.plan_queue_depth) +
                             "); retry shortly");
 }
-constexpr std::chrono::milliseconds kGateWait{2000};
 
-Response plan(App& app, Request& req) {
+Response plan(PlanRoutes& r, Request& req) {
   const auto t_start = std::chrono::steady_clock::now();
-  auto ticket = app.plan_gate().try_enter(kGateWait);
-  if (!ticket) return gate_full(app);
-  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
-  const auto m = app.serving();
+  auto slot = r.plans.enter();
+  if (!slot) return gate_full(r);
+  const ServingModel& m = slot->model();
   auto t0 = std::chrono::steady_clock::now();
-  PlanBody b = parse_plan(req, app.config(), m->image_size());
+  PlanBody b = parse_plan(req, r.config, m.image_size());
   const double t_decode = ms_since(t0);
-  model::PlanRequest in;
-  in.image = &b.image.rgb;
-  in.lidar = &b.lidar;
-  in.goal = b.goal.pose;
-  in.goal_has_phi = b.goal.has_phi;
-  in.v_now = b.v;
-  in.omega_now = b.omega;
-  in.shield = b.shield.value_or(app.config().shield);
-  in.bank = m->bank.get();  // the daemon's D_T, not the version's seed bank
-  const auto out = with_field("image", [&] { return m->pipeline->plan(in); });
-  if (!plan_finite(out)) {
-    // Versions are smoke-planned before they serve; an input can still drive one out of
-    // range. A robot gets an error it must handle, never a null or NaN command.
-    log_error("plan produced non-finite numbers", {{"model_version", m->version}});
+  PlanService::PlanQuery q;
+  q.image = &b.image.rgb;
+  q.lidar = &b.lidar;
+  q.goal = b.goal.pose;
+  q.goal_has_phi = b.goal.has_phi;
+  q.v = b.v;
+  q.omega = b.omega;
+  q.shield = b.shield.value_or(r.config.shield);
+  q.store = b.store;
+  q.frame.sha256 = b.image.sha256;
+  q.frame.mime = b.image.mime;
+  q.frame.width = b.image.width;
+  q.frame.height = b.image.height;
+  q.frame.robot_id = b.robot_id;
+  q.frame.bytes = std::move(b.image.bytes);
+  const auto answer = with_field("image", [&] { return r.plans.plan(*slot, q); });
+  if (!answer.finite) {
+    // A robot gets an error it must handle, never a null or NaN command.
+    log_error("plan produced non-finite numbers", {{"model_version", m.version}});
     return error_response(500, "internal", "the model produced a non-finite plan for this input; no command is given");
   }
-
-  // The LLU buffer: sampled here, stored on the buffer's own thread.
-  std::string buffered = "off";
-  if (b.store) {
-    thread_local std::mt19937_64 rng{std::random_device{}()};
-    if (std::uniform_real_distribution<double>(0, 1)(rng) >= app.config().llu_sample) {
-      app.buffer().count_sampled_out();
-      buffered = "sampled_out";
-    } else {
-      BufferedFrame f;
-      f.sha256 = b.image.sha256;
-      f.mime = b.image.mime;
-      f.width = b.image.width;
-      f.height = b.image.height;
-      f.robot_id = b.robot_id;
-      f.embedding.assign(out.image_embedding.data(), out.image_embedding.data() + out.image_embedding.size());
-      f.bytes = std::move(b.image.bytes);
-      buffered = app.buffer().offer(std::move(f)) ? "queued" : "queue_full";
-    }
-  }
-  // Known only once the buffer's thread has stored the frame (a plan never waits for it).
-  const auto image_id = app.buffer().known_id(b.image.sha256);
+  const auto& out = answer.result;
   nlohmann::json trajs = nlohmann::json::array();
-  const double pose_dt = m->pipeline->config().tpn.dt;  // s between poses (pose j at t = j * dt)
+  const double pose_dt = m.pipeline->config().tpn.dt;  // s between poses (pose j at t = j * dt)
   for (const auto& t : out.trajectories) {
     nlohmann::json poses = nlohmann::json::array();
     for (std::size_t j = 0; j < t.poses.size(); ++j) {
@@ -242,9 +197,9 @@ Response plan(App& app, Request& req) {
     trajs.push_back({{"poses", poses}, {"score", t.probability}});
   }
   const nlohmann::json context =
-      out.caption_index >= 0 ? bank_row_json(*m->bank, out.caption_index, out.caption_similarity) : nlohmann::json();
+      out.caption_index >= 0 ? bank_row_json(*m.bank, out.caption_index, out.caption_similarity) : nlohmann::json();
   const double total = ms_since(t_start);
-  auto& mx = app.metrics();
+  auto& mx = r.metrics;
   mx.observe_stage("decode", t_decode);
   // image_encoder: resizing the decoded frame and F_I (the pipeline times them apart).
   mx.observe_stage("image_encoder", out.timings.decode + out.timings.image_encoder);
@@ -252,7 +207,7 @@ Response plan(App& app, Request& req) {
   mx.observe_stage("tpn", out.timings.tpn);
   mx.observe_stage("tsm", out.timings.tsm);
   mx.observe_stage("total", total);
-  return Response::json({{"model_version", m->version},
+  return Response::json({{"model_version", m.version},
                          {"trajectories", trajs},
                          {"selected", out.selected},
                          {"control", {{"v", out.command.v}, {"omega", out.command.omega}}},
@@ -263,9 +218,9 @@ Response plan(App& app, Request& req) {
                            {"reached", out.goal.reached()}}},
                          {"shield", shield_json(out.shield)},
                          {"context", context},
-                         {"image_id", image_id ? nlohmann::json(*image_id) : nlohmann::json()},
+                         {"image_id", answer.image_id ? nlohmann::json(*answer.image_id) : nlohmann::json()},
                          {"image_sha256", b.image.sha256},
-                         {"buffer", buffered},
+                         {"buffer", answer.buffered},
                          {"lidar_points", b.lidar.size()},
                          {"timing_ms",
                           {{"decode", t_decode},
@@ -276,40 +231,38 @@ Response plan(App& app, Request& req) {
                            {"total", total}}}});
 }
 
-Response retrieve(App& app, Request& req) {
-  auto ticket = app.plan_gate().try_enter(kGateWait);
-  if (!ticket) return gate_full(app);
-  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
-  const auto m = app.serving();
+Response retrieve(PlanRoutes& r, Request& req) {
+  auto slot = r.plans.enter();
+  if (!slot) return gate_full(r);
+  const ServingModel& m = slot->model();
   ImageUpload img;
   std::int64_t k = 5;
   if (req.is_multipart()) {
     const auto* p = req.part("image");
     if (!p) bad_request("image: missing (a multipart part named 'image')");
-    img = decode_image_upload(p->content, "image", app.config(), m->image_size());
+    img = decode_image_upload(p->content, "image", r.config, m.image_size());
     if (const auto* kp = req.part("k")) {
       nlohmann::json kj = parse_request_json(kp->content, "k");
-      k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, app.config().max_k);
+      k = int_field(nlohmann::json{{"k", kj}}, "k", "k", true, 1, r.config.max_k);
     }
   } else {
     const auto j = json_body(req);
     img = decode_image_upload(base64_decode(str_field(j, "image", "image", true, std::string::npos), "image"),
-                              "image", app.config(), m->image_size());
-    k = int_field(j, "k", "k", false, 1, app.config().max_k, 5);
+                              "image", r.config, m.image_size());
+    k = int_field(j, "k", "k", false, 1, r.config.max_k, 5);
   }
-  const auto q = with_field("image", [&] { return m->pipeline->embed_image(img.rgb); });
+  const auto hits = with_field("image", [&] { return r.plans.retrieve(*slot, img.rgb, static_cast<int>(k)); });
   nlohmann::json results = nlohmann::json::array();
-  for (const auto& h : m->bank->top_k(q, static_cast<int>(k))) {
-    results.push_back(bank_row_json(*m->bank, h.index, h.score));
+  for (const auto& h : hits) {
+    results.push_back(bank_row_json(*m.bank, h.index, h.score));
   }
-  return Response::json({{"model_version", m->version}, {"bank_size", m->bank->size()}, {"results", results}});
+  return Response::json({{"model_version", m.version}, {"bank_size", m.bank->size()}, {"results", results}});
 }
 
-Response embed_image(App& app, Request& req) {
-  auto ticket = app.plan_gate().try_enter(kGateWait);
-  if (!ticket) return gate_full(app);
-  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
-  const auto m = app.serving();
+Response embed_image(PlanRoutes& r, Request& req) {
+  auto slot = r.plans.enter();
+  if (!slot) return gate_full(r);
+  const ServingModel& m = slot->model();
   std::vector<std::string> blobs;
   if (req.is_multipart()) {
     for (const auto& p : req.parts) {
@@ -320,8 +273,8 @@ Response embed_image(App& app, Request& req) {
     const auto* arr = field(j, "images");
     if (!arr) bad_request("images: missing (an array of base64 images)");
     if (!arr->is_array()) bad_request("images: expected an array of base64 strings");
-    if (arr->size() > static_cast<std::size_t>(app.config().max_batch)) {
-      throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
+    if (arr->size() > static_cast<std::size_t>(r.config.max_batch)) {
+      throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(r.config.max_batch));
     }
     for (std::size_t i = 0; i < arr->size(); ++i) {
       const auto name = "images[" + std::to_string(i) + "]";
@@ -330,25 +283,24 @@ Response embed_image(App& app, Request& req) {
     }
   }
   if (blobs.empty()) bad_request("images: at least one image is needed");
-  if (blobs.size() > static_cast<std::size_t>(app.config().max_batch)) {
-    throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(app.config().max_batch));
+  if (blobs.size() > static_cast<std::size_t>(r.config.max_batch)) {
+    throw HttpError(ErrorKind::kTooLarge, "images: more than --max-batch " + std::to_string(r.config.max_batch));
   }
   nlohmann::json out = nlohmann::json::array();
   for (std::size_t i = 0; i < blobs.size(); ++i) {
     const auto name = "images[" + std::to_string(i) + "]";
-    auto img = decode_image_upload(std::move(blobs[i]), name, app.config(), m->image_size());
-    out.push_back(vec_json(with_field(name, [&] { return m->pipeline->embed_image(img.rgb); })));
+    auto img = decode_image_upload(std::move(blobs[i]), name, r.config, m.image_size());
+    out.push_back(vec_json(with_field(name, [&] { return r.plans.embed_image(*slot, img.rgb); })));
   }
-  return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});
+  return Response::json({{"model_version", m.version}, {"dim", m.embed_dim()}, {"embeddings", out}});
 }
 
-Response embed_text(App& app, Request& req) {
-  auto ticket = app.plan_gate().try_enter(kGateWait);
-  if (!ticket) return gate_full(app);
-  const CpuPin pin(app.config().plan_pin ? ticket.slot() : -1, app.plan_gate().slots());
-  const auto m = app.serving();
+Response embed_text(PlanRoutes& r, Request& req) {
+  auto slot = r.plans.enter();
+  if (!slot) return gate_full(r);
+  const ServingModel& m = slot->model();
   const auto j = json_body(req);
-  const auto max_batch = static_cast<std::size_t>(app.config().max_batch);
+  const auto max_batch = static_cast<std::size_t>(r.config.max_batch);
   model::Mat e;
   if (const auto* texts = field(j, "texts")) {
     if (!texts->is_array()) bad_request("texts: expected an array of strings");
@@ -361,12 +313,12 @@ Response embed_text(App& app, Request& req) {
       if (s.size() > 65536) bad_request("texts[" + std::to_string(i) + "]: longer than 65536 bytes");
       v.push_back(s);
     }
-    e = m->pipeline->embed_texts(v);
+    e = r.plans.embed_texts(*slot, v);
   } else if (const auto* rows = field(j, "token_ids")) {
     if (!rows->is_array() || rows->empty()) bad_request("token_ids: expected a non-empty array of id arrays");
     if (rows->size() > max_batch) throw HttpError(ErrorKind::kTooLarge, "token_ids: more than --max-batch " + std::to_string(max_batch));
-    const auto vocab = m->pipeline->clip().config().vocab_size;
-    const int context = m->pipeline->text_context();
+    const auto vocab = m.pipeline->clip().config().vocab_size;
+    const int context = m.pipeline->text_context();
     std::vector<std::vector<std::int32_t>> ids;
     for (std::size_t r = 0; r < rows->size(); ++r) {
       const auto name = "token_ids[" + std::to_string(r) + "]";
@@ -384,23 +336,26 @@ Response embed_text(App& app, Request& req) {
       }
       ids.push_back(std::move(one));
     }
-    e = m->pipeline->embed_token_rows(ids);
+    e = r.plans.embed_token_rows(*slot, ids);
   } else {
     bad_request("texts: missing (give \"texts\" or \"token_ids\")");
   }
   nlohmann::json out = nlohmann::json::array();
   for (Eigen::Index r = 0; r < e.rows(); ++r) out.push_back(vec_json(e.row(r)));
-  return Response::json({{"model_version", m->version}, {"dim", m->embed_dim()}, {"embeddings", out}});
+  return Response::json({{"model_version", m.version}, {"dim", m.embed_dim()}, {"embeddings", out}});
 }
 
 }  // namespace
 
-void register_plan_routes(App& app) {
-  App* a = &app;
-  app.add_route({"POST", "/v1/plan", Role::kRobot, "plan", [a](Request& r) { return plan(*a, r); }});
-  app.add_route({"POST", "/v1/retrieve", Role::kRobot, "retrieve", [a](Request& r) { return retrieve(*a, r); }});
-  app.add_route({"POST", "/v1/embed/image", Role::kRobot, "embed_image", [a](Request& r) { return embed_image(*a, r); }});
-  app.add_route({"POST", "/v1/embed/text", Role::kRobot, "embed_text", [a](Request& r) { return embed_text(*a, r); }});
+void register_plan_routes(Router& router, PlanService& plans, const ServerConfig& config, Metrics& metrics) {
+  auto r = std::make_shared<PlanRoutes>(PlanRoutes{plans, config, metrics});
+  auto add = [&](const char* path, const char* name, Response (*fn)(PlanRoutes&, Request&)) {
+    router.add({"POST", path, Role::kRobot, name, [r, fn](Request& q) { return fn(*r, q); }});
+  };
+  add("/v1/plan", "plan", plan);
+  add("/v1/retrieve", "retrieve", retrieve);
+  add("/v1/embed/image", "embed_image", embed_image);
+  add("/v1/embed/text", "embed_text", embed_text);
 }
 
 }  // namespace olivia::server

@@ -5,7 +5,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "olivia/server/app.hpp"
+#include "olivia/server/http_types.hpp"
 #include "olivia/server/log.hpp"
 
 namespace olivia::server {
@@ -96,16 +96,16 @@ std::string web_content_type(const std::string& filename) {
   return "application/octet-stream";
 }
 
-void register_web_routes(App& app, const fs::path& web_dir) {
+void register_web_routes(Router& router, const fs::path& web_dir) {
   const fs::path dir = web_dir.empty() ? fs::path(OLIVIA_WEB_DIR) : web_dir;
   std::error_code ec;
   if (!fs::is_regular_file(dir / "index.html", ec)) {
     log_warn("web console not found; / will answer 404", {{"web_dir", dir.string()}});
   }
-  app.add_route({"GET", "/", Role::kNone, "web", [dir](Request& req) {
+  router.add({"GET", "/", Role::kNone, "web", [dir](Request& req) {
                    return serve_file(dir, "index.html", req);
                  }});
-  app.add_route({"GET", "/web/{file}", Role::kNone, "web", [dir](Request& req) {
+  router.add({"GET", "/web/{file}", Role::kNone, "web", [dir](Request& req) {
                    return serve_file(dir, req.path_params["file"], req);
                  }});
 }

@@ -205,7 +205,7 @@ TEST(ApiLive, PlanWithLidarAsPointsXyzFileAndPcdFile) {
   EXPECT_EQ(r.raw["lidar_points"], 48);
   EXPECT_EQ(r.raw["buffer"], "queued");
   EXPECT_FALSE(r.image_id.has_value());  // not known before the buffer stored it
-  d.srv.app().buffer().flush();
+  d.srv.app().plans().buffer().flush();
   ListOptions buffered;
   buffered.filters["status"] = "buffered";
   auto imgs = d.api.list_images(buffered);
@@ -262,7 +262,7 @@ TEST(ApiLive, PlanWithLidarAsPointsXyzFileAndPcdFile) {
   bad.image = "not an image";
   EXPECT_THROW(d.api.plan(bad), UnsupportedMediaTypeError);  // neither PNG nor JPEG
   // Only the first frame was buffered.
-  d.srv.app().buffer().flush();
+  d.srv.app().plans().buffer().flush();
   EXPECT_EQ(d.api.list_images().items.size(), 1u);
 }
 

@@ -201,7 +201,7 @@ TEST(Attack, AVersionWithNonFiniteWeightsNeitherActivatesNorServes) {
   auto a = call(*d.app, "POST", "/v1/models/v0002/activate");
   EXPECT_EQ(a.status, 409) << a.body;
   EXPECT_NE(a.body.find("non-finite"), std::string::npos) << a.body;
-  EXPECT_EQ(d.app->model().get()->version, "v0001");
+  EXPECT_EQ(d.app->models().current()->version, "v0001");
   auto p = call(*d.app, "POST", "/v1/plan", olivia::test::plan_body(3, false).dump());
   ASSERT_EQ(p.status, 200) << p.body;
   EXPECT_TRUE(body_json(p)["control"]["v"].is_number());
@@ -329,8 +329,8 @@ TEST(Attack, ACorruptActiveVersionAtStartUpFallsBackToItsParent) {
   App app(c);
   app.start_model_load();
   app.wait_model_load();
-  ASSERT_TRUE(app.model().get());
-  EXPECT_EQ(app.model().get()->version, "v0001");
+  ASSERT_TRUE(app.models().current());
+  EXPECT_EQ(app.models().current()->version, "v0001");
   EXPECT_EQ(call(app, "GET", "/readyz").status, 200);
   auto active = app.db().read([](store::Reader& conn) { return store::active_model(conn); });
   ASSERT_TRUE(active);

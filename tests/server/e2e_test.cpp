@@ -79,7 +79,7 @@ TEST(EndToEnd, LifelongLoopWithHotSwapAndRestart) {
       ASSERT_EQ(r->status, 200) << r->body;
       shas.insert(json::parse(r->body)["image_sha256"].get<std::string>());
     }
-    f.app().buffer().flush();
+    f.app().plans().buffer().flush();
     auto listed = get_json(c, "/v1/images?status=buffered&limit=500")["images"];
     ASSERT_EQ(listed.size(), 55u);
 

@@ -48,7 +48,7 @@ TEST(Handlers, PlanAnswersTrajectoriesControlAndContext) {
   for (const char* k : {"decode", "image_encoder", "retrieve", "tpn", "tsm", "total"}) {
     EXPECT_TRUE(j["timing_ms"][k].is_number()) << k;
   }
-  l.app->buffer().flush();
+  l.app->plans().buffer().flush();
   auto imgs = body_json(call(*l.app, "GET", "/v1/images?status=buffered"));
   ASSERT_EQ(imgs["images"].size(), 1u);
   EXPECT_EQ(imgs["images"][0]["sha256"], j["image_sha256"]);
@@ -119,7 +119,7 @@ TEST(Handlers, PlanWithStoreFalseOrSampledOutLeavesTheBufferAlone) {
   EXPECT_EQ(body_json(r1)["buffer"], "off");
   auto r2 = call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(3, true).dump());
   EXPECT_EQ(body_json(r2)["buffer"], "sampled_out");
-  l.app->buffer().flush();
+  l.app->plans().buffer().flush();
   EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/images"))["images"].size(), 0u);
 }
 
@@ -130,11 +130,11 @@ TEST(Handlers, NearDuplicateFramesAreDroppedByEmbeddingCosine) {
   // random encoder only if cosine > 0.5; identical bytes always are.
   auto body = olivia::test::plan_body(4).dump();
   call(*l.app, "POST", "/v1/plan", body);
-  l.app->buffer().flush();
+  l.app->plans().buffer().flush();
   call(*l.app, "POST", "/v1/plan", body);
-  l.app->buffer().flush();
+  l.app->plans().buffer().flush();
   EXPECT_EQ(body_json(call(*l.app, "GET", "/v1/images"))["images"].size(), 1u);
-  EXPECT_GE(l.app->buffer().counts().duplicate, 1u);
+  EXPECT_GE(l.app->plans().buffer().counts().duplicate, 1u);
 }
 
 TEST(Handlers, EmbeddingsAreNormalisedAndRetrieveRanksTheBank) {
@@ -234,11 +234,11 @@ TEST(Handlers, ActivationSwapsAtomicallyAndRollsBack) {
   l.app->db().write([](store::Writer& c) {
     store::insert_model(c, {"v0002", "models/v0002", std::string("v0001"), {{"note", "hand"}}, false, ""});
   });
-  auto held = l.app->model().get();  // an in-flight plan's reference
+  auto held = l.app->models().current();  // an in-flight plan's reference
   auto a = call(*l.app, "POST", "/v1/models/v0002/activate");
   ASSERT_EQ(a.status, 200) << a.body;
   EXPECT_EQ(body_json(a)["previous"], "v0001");
-  EXPECT_EQ(l.app->model().get()->version, "v0002");
+  EXPECT_EQ(l.app->models().current()->version, "v0002");
   EXPECT_EQ(held->version, "v0001");  // the old model stays alive for whoever holds it
   auto p = body_json(call(*l.app, "POST", "/v1/plan", olivia::test::plan_body(5, false).dump()));
   EXPECT_EQ(p["model_version"], "v0002");
@@ -246,7 +246,7 @@ TEST(Handlers, ActivationSwapsAtomicallyAndRollsBack) {
   ASSERT_EQ(models["models"].size(), 2u);
   EXPECT_EQ(models["models"][1]["active"], true);
   EXPECT_EQ(call(*l.app, "POST", "/v1/models/v0001/activate").status, 200);  // rollback
-  EXPECT_EQ(l.app->model().get()->version, "v0001");
+  EXPECT_EQ(l.app->models().current()->version, "v0001");
   EXPECT_EQ(call(*l.app, "POST", "/v1/models/v0404/activate").status, 404);
   EXPECT_EQ(call(*l.app, "GET", "/v1/models/..%2Fetc").status, 404);
 }

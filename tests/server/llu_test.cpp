@@ -96,7 +96,7 @@ TEST(Llu, ARollbackDuringAnUpdateWinsOverTheUpdatesResult) {
   ASSERT_EQ(first["state"], "succeeded") << first.dump();
   EXPECT_EQ(first["metrics"]["activated"], true);
   EXPECT_EQ(first["metrics"]["model_version"], "v0002");
-  ASSERT_EQ(f.app().model().get()->version, "v0002");
+  ASSERT_EQ(f.app().models().current()->version, "v0002");
 
   const auto id = post_llu(c, ids, steps_for(6.0, took));
   wait_job(c, id, stepping);
@@ -116,7 +116,7 @@ TEST(Llu, ARollbackDuringAnUpdateWinsOverTheUpdatesResult) {
   EXPECT_NE(reason.find("v0003 is registered, not activated"), std::string::npos) << reason;
 
   // The operator's choice is what serves and what the store says is active.
-  EXPECT_EQ(f.app().model().get()->version, "v0001");
+  EXPECT_EQ(f.app().models().current()->version, "v0001");
   const json ms = models_by_version(c);
   ASSERT_TRUE(ms.contains("v0003")) << ms.dump();
   EXPECT_EQ(ms["v0001"]["active"], true);
@@ -125,7 +125,7 @@ TEST(Llu, ARollbackDuringAnUpdateWinsOverTheUpdatesResult) {
   // v0003 is a complete version: the operator can still activate it by hand.
   auto later = c.Post("/v1/models/v0003/activate", "", "application/json");
   EXPECT_EQ(later->status, 200) << later->body;
-  EXPECT_EQ(f.app().model().get()->version, "v0003");
+  EXPECT_EQ(f.app().models().current()->version, "v0003");
 }
 
 // The same when the activation names the job's own parent: the operator said "v0001",
@@ -151,7 +151,7 @@ TEST(Llu, ReactivatingTheParentDuringAnUpdateAlsoWins) {
   EXPECT_NE(done["metrics"].value("reason", "").find("v0001 was activated again while the job ran"),
             std::string::npos)
       << done.dump();
-  EXPECT_EQ(f.app().model().get()->version, "v0001");
+  EXPECT_EQ(f.app().models().current()->version, "v0001");
   EXPECT_EQ(models_by_version(c)["v0003"]["active"], false);
 }
 

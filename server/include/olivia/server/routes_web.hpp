@@ -11,11 +11,11 @@
 
 namespace olivia::server {
 
-class App;
+class Router;
 
 // Registers the two routes. An empty web_dir means the source tree's web/ (OLIVIA_WEB_DIR).
 // A missing folder is not fatal: the routes answer 404 naming --web-dir.
-void register_web_routes(App& app, const std::filesystem::path& web_dir);
+void register_web_routes(Router& router, const std::filesystem::path& web_dir);
 
 // The Content-Type for a file name, by extension; application/octet-stream if unknown.
 std::string web_content_type(const std::string& filename);

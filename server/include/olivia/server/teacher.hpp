@@ -81,6 +81,7 @@ class TeacherJob {
     std::uint64_t captioned = 0, failed = 0;
   };
   Counts counts() const { return {captioned_.load(), failed_.load()}; }
+  const Teacher& teacher() const { return teacher_; }
 
  private:
   const Teacher& teacher_;
