@@ -16,7 +16,12 @@ CurationService::CurationService(const ServerConfig& config, store::Database& db
 CurationService::Upload CurationService::check_upload(std::string bytes, const std::string& name) const {
   const auto m = models_.current();
   auto u = decode_image_upload(std::move(bytes), name, config_, m ? m->image_size() : 0);
-  Upload out{std::move(u.bytes), std::move(u.sha256), std::move(u.mime), u.width, u.height, {}};
+  Upload out;
+  out.bytes = std::move(u.bytes);
+  out.sha256 = std::move(u.sha256);
+  out.mime = std::move(u.mime);
+  out.width = u.width;
+  out.height = u.height;
   if (m) {
     const auto e = with_field(name, [&] { return m->pipeline->embed_image(u.rgb); });
     out.embedding.assign(e.data(), e.data() + e.size());
@@ -31,15 +36,8 @@ std::pair<store::ImageRecord, bool> CurationService::store_upload(const Upload& 
   if (auto existing = db_.read([&](store::Reader& c) { return store::find_image_by_sha(c, u.sha256); })) {
     return {*existing, false};
   }
-  store::NewImage ni;
-  ni.sha256 = u.sha256;
-  ni.mime = u.mime;
-  ni.width = u.width;
-  ni.height = u.height;
-  ni.bytes = static_cast<std::int64_t>(u.bytes.size());
+  store::NewImage ni = image_row(u, origin);
   ni.robot_id = robot;
-  ni.origin = origin;
-  ni.embedding = u.embedding;
   blobs_.put(u.sha256, u.bytes);  // durable before the row that names it
   return db_.write([&](store::Writer& c) {
     auto [id, created] = store::insert_image(c, ni);

@@ -9,6 +9,19 @@
 
 namespace olivia::server {
 
+store::NewImage image_row(const BufferedFrame& f, const std::string& origin) {
+  store::NewImage img;
+  img.sha256 = f.sha256;
+  img.mime = f.mime;
+  img.width = f.width;
+  img.height = f.height;
+  img.bytes = static_cast<std::int64_t>(f.bytes.size());
+  img.robot_id = f.robot_id;
+  img.origin = origin;
+  img.embedding = f.embedding;
+  return img;
+}
+
 LluBuffer::LluBuffer(store::Database& db, const store::BlobStore& blobs, double dedup_cosine,
                      std::size_t capacity)
     : db_(db), blobs_(blobs), dedup_(dedup_cosine), capacity_(capacity) {
@@ -97,15 +110,7 @@ void LluBuffer::loop() {
         ++duplicate_;
       } else {
         blobs_.put(f.sha256, f.bytes);
-        store::NewImage img;
-        img.sha256 = f.sha256;
-        img.mime = f.mime;
-        img.width = f.width;
-        img.height = f.height;
-        img.bytes = static_cast<std::int64_t>(f.bytes.size());
-        img.robot_id = f.robot_id;
-        img.origin = "plan";
-        img.embedding = f.embedding;
+        const store::NewImage img = image_row(f, "plan");
         auto [id, created] =
             db_.write([&](store::Writer& c) { return store::insert_image(c, img); });
         {

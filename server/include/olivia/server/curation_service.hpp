@@ -15,6 +15,7 @@
 
 #include "olivia/server/config.hpp"
 #include "olivia/server/job_service.hpp"
+#include "olivia/server/llu_buffer.hpp"
 #include "olivia/server/model_service.hpp"
 #include "olivia/store/blobs.hpp"
 #include "olivia/store/captions.hpp"
@@ -30,12 +31,9 @@ class CurationService {
 
   // ---- images ----
   // A validated upload without its pixels: what storing it needs (the decoded frame is
-  // dropped as soon as it is embedded, so a batch never holds more than one).
-  struct Upload {
-    std::string bytes, sha256, mime;
-    int width = 0, height = 0;
-    std::vector<float> embedding;  // E_I with the served F_I; empty while no model is loaded
-  };
+  // dropped as soon as it is embedded, so a batch never holds more than one). Its E_I is
+  // the served F_I's; empty while no model is loaded.
+  using Upload = BufferedFrame;
   // Decodes and checks one upload (`name`: the field it came in, for errors).
   Upload check_upload(std::string bytes, const std::string& name) const;
   // Stores a checked upload (the blob durable before the row that names it): the record

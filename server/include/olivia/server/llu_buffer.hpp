@@ -16,16 +16,22 @@
 
 #include "olivia/store/blobs.hpp"
 #include "olivia/store/database.hpp"
+#include "olivia/store/images.hpp"
 
 namespace olivia::server {
 
-// One frame offered to the LLU buffer by a plan request.
+// One encoded camera frame as the daemon keeps it: offered to the LLU buffer by a plan
+// request, or uploaded by an operator.
 struct BufferedFrame {
   std::string bytes, sha256, mime;
   int width = 0, height = 0;
   std::optional<std::string> robot_id;
   std::vector<float> embedding;  // E_I, normalised
 };
+
+// The images row of a frame whose blob is stored under its sha256; `origin` says where
+// it came from ("plan": the buffer; "upload": an operator's).
+store::NewImage image_row(const BufferedFrame& f, const std::string& origin);
 
 class LluBuffer {
  public:
