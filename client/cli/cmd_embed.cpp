@@ -102,9 +102,7 @@ int run_embed(const EmbedArgs& a) {
         usage_error("--text needs " + merges.string() + " (or pass --token-ids)");  // exit 2
       const auto tok = om::Tokenizer::from_file(merges);
       for (const auto& t : texts) {
-        auto ids = tok.tokenize(t, static_cast<std::size_t>(cfg.context_length));
-        while (!ids.empty() && ids.back() == 0) ids.pop_back();  // padding after the end token
-        rows.push_back(std::move(ids));
+        rows.push_back(tok.token_row(t, static_cast<std::size_t>(cfg.context_length)));
       }
     }
     // input order: --text rows first, then --token-ids rows, each in command-line order

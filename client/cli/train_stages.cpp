@@ -21,14 +21,8 @@ using model::ParamList;
 std::vector<std::vector<std::int32_t>> token_rows(const model::Tokenizer& tok,
                                                   const std::vector<std::string>& texts, int context) {
   std::vector<std::vector<std::int32_t>> rows;
-  for (const auto& t : texts) {
-    std::vector<std::int32_t> ids = tok.encode(t);
-    if (static_cast<int>(ids.size()) > context - 2) ids.resize(static_cast<std::size_t>(context - 2));
-    std::vector<std::int32_t> r{tok.sot_id()};
-    r.insert(r.end(), ids.begin(), ids.end());
-    r.push_back(tok.eot_id());
-    rows.push_back(std::move(r));
-  }
+  rows.reserve(texts.size());
+  for (const auto& t : texts) rows.push_back(tok.token_row(t, static_cast<std::size_t>(context)));
   return rows;
 }
 

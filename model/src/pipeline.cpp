@@ -265,16 +265,7 @@ std::vector<std::vector<std::int32_t>> Pipeline::tokenize(const std::vector<std:
   const auto ctx = static_cast<std::size_t>(text_context());
   std::vector<std::vector<std::int32_t>> rows;
   rows.reserve(texts.size());
-  for (const auto& t : texts) {
-    std::vector<std::int32_t> ids = tokenizer_.encode(t);
-    if (ids.size() > ctx - 2) ids.resize(ctx - 2);
-    std::vector<std::int32_t> row;
-    row.reserve(ids.size() + 2);
-    row.push_back(tokenizer_.sot_id());
-    row.insert(row.end(), ids.begin(), ids.end());
-    row.push_back(tokenizer_.eot_id());
-    rows.push_back(std::move(row));
-  }
+  for (const auto& t : texts) rows.push_back(tokenizer_.token_row(t, ctx));
   return rows;
 }
 

@@ -272,20 +272,27 @@ std::string Tokenizer::decode(std::span<const std::int32_t> ids) const {
   return out;
 }
 
-std::vector<std::int32_t> Tokenizer::tokenize(std::string_view text,
-                                              std::size_t context_length) const {
+std::vector<std::int32_t> Tokenizer::token_row(std::string_view text, std::size_t context_length) const {
   if (context_length < 2)
     throw ModelError(ErrorKind::kInvalidArgument,
                      "tokenizer: context_length must be at least 2 (got " +
                          std::to_string(context_length) + ")");
   // Pieces past the context are cut anyway, so stop encoding once it is full.
-  std::vector<std::int32_t> body = encode_limited(text, context_length);
-  std::vector<std::int32_t> out(context_length, 0);
-  out[0] = impl_->sot;
-  const std::size_t n = std::min(body.size(), context_length - 2);
-  std::copy(body.begin(), body.begin() + static_cast<std::ptrdiff_t>(n), out.begin() + 1);
+  const std::vector<std::int32_t> body = encode_limited(text, context_length);
   // CLIP: tokens = tokens[:context_length]; tokens[-1] = eot. When it fits, eot follows.
-  out[body.size() + 2 > context_length ? context_length - 1 : n + 1] = impl_->eot;
+  const std::size_t n = std::min(body.size(), context_length - 2);
+  std::vector<std::int32_t> row;
+  row.reserve(n + 2);
+  row.push_back(impl_->sot);
+  row.insert(row.end(), body.begin(), body.begin() + static_cast<std::ptrdiff_t>(n));
+  row.push_back(impl_->eot);
+  return row;
+}
+
+std::vector<std::int32_t> Tokenizer::tokenize(std::string_view text,
+                                              std::size_t context_length) const {
+  std::vector<std::int32_t> out = token_row(text, context_length);
+  out.resize(context_length, 0);  // zero padding after the end token
   return out;
 }
 

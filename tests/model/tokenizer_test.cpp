@@ -159,6 +159,26 @@ TEST(Tokenize, PadsAndTruncatesLikeClip) {
   EXPECT_EQ(flat[77 + 1], 520);
 }
 
+// token_row: the padded row without its padding, for any length around the context.
+TEST(Tokenize, TokenRowIsThePaddedRowWithoutPadding) {
+  const Tokenizer t = small_tokenizer();
+  EXPECT_EQ(t.token_row("hello world", 77), (std::vector<std::int32_t>{t.sot_id(), 516, 520, t.eot_id()}));
+  for (int words : {0, 1, 9, 10, 11, 40}) {
+    std::string text;
+    for (int k = 0; k < words; ++k) text += "hello ";
+    for (std::size_t ctx : {2u, 3u, 12u}) {
+      const auto row = t.token_row(text, ctx);
+      const auto padded = t.tokenize(text, ctx);
+      ASSERT_LE(row.size(), ctx);
+      EXPECT_EQ(row.back(), t.eot_id());
+      EXPECT_EQ(std::vector<std::int32_t>(padded.begin(), padded.begin() + static_cast<std::ptrdiff_t>(row.size())), row);
+      for (std::size_t k = row.size(); k < ctx; ++k) EXPECT_EQ(padded[k], 0);
+      EXPECT_EQ(row.size(), std::min<std::size_t>(static_cast<std::size_t>(words), ctx - 2) + 2);
+    }
+  }
+  EXPECT_EQ(kind_of([&] { (void)t.token_row("x", 1); }), ErrorKind::kInvalidArgument);
+}
+
 TEST(Load, RejectsBadMergesFiles) {
   olivia::test::TempDir dir;
   EXPECT_EQ(kind_of([&] { (void)Tokenizer::from_file(dir / "missing.txt"); }),

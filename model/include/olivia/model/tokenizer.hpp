@@ -104,6 +104,10 @@ class Tokenizer {
   // kept last, then zero-padded to context_length (77 for CLIP, 248 for Long-CLIP).
   // Throws ModelError kInvalidArgument when context_length < 2.
   std::vector<std::int32_t> tokenize(std::string_view text, std::size_t context_length = 77) const;
+  // The same row without the padding: [sot, ids..., eot], at most context_length ids, as
+  // the text encoder takes it. The one rule every caller uses (the pipeline, training,
+  // `olivia embed`).
+  std::vector<std::int32_t> token_row(std::string_view text, std::size_t context_length) const;
   // Row-major [texts.size(), context_length].
   std::vector<std::int32_t> tokenize_batch(std::span<const std::string> texts,
                                            std::size_t context_length = 77) const;
