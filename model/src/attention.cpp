@@ -75,6 +75,13 @@ Mat MultiHeadAttention::effective_out_proj() const {
   return w;
 }
 
+std::pair<const Mat*, const Mat*> MultiHeadAttention::proj_weights(std::pair<Mat, Mat>& tmp) const {
+  if (!lora_) return {&in_proj_weight.value, &out_proj.weight.value};
+  tmp.first = effective_in_proj();
+  tmp.second = effective_out_proj();
+  return {&tmp.first, &tmp.second};
+}
+
 // q (B*T, C), k/v (B*S, C) -> context (B*T, C). The (batch, head) pairs are
 // independent; with several threads they run in parallel (OpenMP).
 Mat MultiHeadAttention::attend(const ConstView& q, const ConstView& k, const ConstView& v, int batch,
@@ -110,35 +117,37 @@ Mat MultiHeadAttention::attend(const ConstView& q, const ConstView& k, const Con
   return context;
 }
 
+namespace {
+// Keeps in `cache` what backward needs (memory_in empty for self-attention).
+void keep(MultiHeadAttention::Cache& cache, bool self, const Mat& query_in, const Mat& memory_in, Mat q,
+          Mat k, Mat v, Mat context, int batch, int t, int s) {
+  cache.query_in = query_in;
+  cache.memory_in = memory_in;
+  cache.q = std::move(q);
+  cache.k = std::move(k);
+  cache.v = std::move(v);
+  cache.context = std::move(context);
+  cache.batch = batch;
+  cache.t = t;
+  cache.s = s;
+  cache.self = self;
+}
+}  // namespace
+
 Mat MultiHeadAttention::forward(const Mat& x, int batch, const AttentionMask& mask,
                                 Cache* cache) const {
   const int c = embed_dim();
   if (x.cols() != c || batch <= 0 || x.rows() % batch != 0)
     throw ModelError(ErrorKind::kInvalidArgument, "attention: input is not (B*T, C)");
   const int t = static_cast<int>(x.rows() / batch);
-  Mat w_in_tmp, w_out_tmp;
-  const Mat* w_in = &in_proj_weight.value;
-  const Mat* w_out = &out_proj.weight.value;
-  if (lora_) {
-    w_in_tmp = effective_in_proj();
-    w_out_tmp = effective_out_proj();
-    w_in = &w_in_tmp;
-    w_out = &w_out_tmp;
-  }
+  std::pair<Mat, Mat> tmp;
+  const auto [w_in, w_out] = proj_weights(tmp);
   const Mat qkv = linear_forward(x, *w_in, &in_proj_bias.value);  // (B*T, 3C)
   Mat ctx = attend(qkv.leftCols(c), qkv.middleCols(c, c), qkv.rightCols(c), batch, t, t, mask, cache);
   Mat y = linear_forward(ctx, *w_out, &out_proj.bias.value);
   if (cache) {
-    cache->query_in = x;
-    cache->memory_in.resize(0, 0);
-    cache->q = qkv.leftCols(c);
-    cache->k = qkv.middleCols(c, c);
-    cache->v = qkv.rightCols(c);
-    cache->context = std::move(ctx);
-    cache->batch = batch;
-    cache->t = t;
-    cache->s = t;
-    cache->self = true;
+    keep(*cache, true, x, Mat(), qkv.leftCols(c), qkv.middleCols(c, c), qkv.rightCols(c), std::move(ctx),
+         batch, t, t);
   }
   return y;
 }
@@ -150,31 +159,16 @@ Mat MultiHeadAttention::forward_cross(const Mat& query, const Mat& memory, int b
       memory.rows() % batch != 0)
     throw ModelError(ErrorKind::kInvalidArgument, "cross-attention: inputs are not (B*T, C), (B*S, C)");
   const int t = static_cast<int>(query.rows() / batch), s = static_cast<int>(memory.rows() / batch);
-  Mat w_in_tmp, w_out_tmp;
-  const Mat* w_in = &in_proj_weight.value;
-  const Mat* w_out = &out_proj.weight.value;
-  if (lora_) {
-    w_in_tmp = effective_in_proj();
-    w_out_tmp = effective_out_proj();
-    w_in = &w_in_tmp;
-    w_out = &w_out_tmp;
-  }
+  std::pair<Mat, Mat> tmp;
+  const auto [w_in, w_out] = proj_weights(tmp);
   const Mat bq = in_proj_bias.value.leftCols(c), bkv = in_proj_bias.value.rightCols(2 * c);
   Mat q = linear_forward(query, w_in->topRows(c), &bq);
   const Mat kv = linear_forward(memory, w_in->bottomRows(2 * c), &bkv);
   Mat ctx = attend(q, kv.leftCols(c), kv.rightCols(c), batch, t, s, mask, cache);
   Mat y = linear_forward(ctx, *w_out, &out_proj.bias.value);
   if (cache) {
-    cache->query_in = query;
-    cache->memory_in = memory;
-    cache->q = std::move(q);
-    cache->k = kv.leftCols(c);
-    cache->v = kv.rightCols(c);
-    cache->context = std::move(ctx);
-    cache->batch = batch;
-    cache->t = t;
-    cache->s = s;
-    cache->self = false;
+    keep(*cache, false, query, memory, std::move(q), kv.leftCols(c), kv.rightCols(c), std::move(ctx), batch,
+         t, s);
   }
   return y;
 }
@@ -216,20 +210,26 @@ void attend_backward(const Mat& dctx, const MultiHeadAttention::Cache& cache, in
 }
 }  // namespace
 
+MultiHeadAttention::QkvGrads MultiHeadAttention::backward_to_qkv(const Mat& dy, const Cache& cache) {
+  const int c = embed_dim();
+  QkvGrads g;
+  g.dW_out = Mat::Zero(c, c);
+  Mat* db_out = out_proj.bias.requires_grad ? &out_proj.bias.grad : nullptr;
+  const Mat dctx = linear_backward(dy, cache.context, effective_out_proj(), &g.dW_out, db_out);
+  attend_backward(dctx, cache, num_heads, g.dq, g.dk, g.dv);
+  return g;
+}
+
 Mat MultiHeadAttention::backward(const Mat& dy, const Cache& cache) {
   if (!cache.self) throw ModelError(ErrorKind::kInternal, "attention: backward on a cross cache");
   const int c = embed_dim();
-  const Mat w_in = effective_in_proj(), w_out = effective_out_proj();
-  Mat dW_out = Mat::Zero(c, c), dW_in = Mat::Zero(3 * c, c);
-  Mat* db_out = out_proj.bias.requires_grad ? &out_proj.bias.grad : nullptr;
-  const Mat dctx = linear_backward(dy, cache.context, w_out, &dW_out, db_out);
-  Mat dq, dk, dv;
-  attend_backward(dctx, cache, num_heads, dq, dk, dv);
-  Mat dqkv(dq.rows(), 3 * c);
-  dqkv << dq, dk, dv;
+  const QkvGrads g = backward_to_qkv(dy, cache);
+  Mat dqkv(g.dq.rows(), 3 * c);
+  dqkv << g.dq, g.dk, g.dv;
+  Mat dW_in = Mat::Zero(3 * c, c);
   Mat* db_in = in_proj_bias.requires_grad ? &in_proj_bias.grad : nullptr;
-  Mat dx = linear_backward(dqkv, cache.query_in, w_in, &dW_in, db_in);
-  accumulate_proj_grads(dW_in, dW_out);
+  Mat dx = linear_backward(dqkv, cache.query_in, effective_in_proj(), &dW_in, db_in);
+  accumulate_proj_grads(dW_in, g.dW_out);
   return dx;
 }
 
@@ -237,24 +237,21 @@ void MultiHeadAttention::backward_cross(const Mat& dy, const Cache& cache, Mat* 
                                         Mat* dmemory) {
   if (cache.self) throw ModelError(ErrorKind::kInternal, "attention: backward_cross on a self cache");
   const int c = embed_dim();
-  const Mat w_in = effective_in_proj(), w_out = effective_out_proj();
-  Mat dW_out = Mat::Zero(c, c), dW_in = Mat::Zero(3 * c, c);
-  Mat* db_out = out_proj.bias.requires_grad ? &out_proj.bias.grad : nullptr;
-  const Mat dctx = linear_backward(dy, cache.context, w_out, &dW_out, db_out);
-  Mat dq, dk, dv;
-  attend_backward(dctx, cache, num_heads, dq, dk, dv);
-  Mat dkv(dk.rows(), 2 * c);
-  dkv << dk, dv;
+  const QkvGrads g = backward_to_qkv(dy, cache);
+  Mat dkv(g.dk.rows(), 2 * c);
+  dkv << g.dk, g.dv;
+  const Mat w_in = effective_in_proj();
   Mat dWq = Mat::Zero(c, c), dWkv = Mat::Zero(2 * c, c);
   Mat dbq = Mat::Zero(1, c), dbkv = Mat::Zero(1, 2 * c);
-  Mat dqi = linear_backward(dq, cache.query_in, w_in.topRows(c), &dWq, &dbq);
+  Mat dqi = linear_backward(g.dq, cache.query_in, w_in.topRows(c), &dWq, &dbq);
   Mat dmi = linear_backward(dkv, cache.memory_in, w_in.bottomRows(2 * c), &dWkv, &dbkv);
+  Mat dW_in(3 * c, c);
   dW_in << dWq, dWkv;
   if (in_proj_bias.requires_grad) {
     in_proj_bias.grad.leftCols(c) += dbq;
     in_proj_bias.grad.rightCols(2 * c) += dbkv;
   }
-  accumulate_proj_grads(dW_in, dW_out);
+  accumulate_proj_grads(dW_in, g.dW_out);
   if (dquery) *dquery = std::move(dqi);
   if (dmemory) *dmemory = std::move(dmi);
 }

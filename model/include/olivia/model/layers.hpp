@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "olivia/model/ops.hpp"
@@ -121,6 +122,15 @@ class MultiHeadAttention {
   std::optional<Lora> lora_;
   Mat effective_in_proj() const;
   Mat effective_out_proj() const;
+  // The in and out projection weights a forward pass uses: the stored ones, or, with
+  // LoRA, the adapted ones kept in `tmp`.
+  std::pair<const Mat*, const Mat*> proj_weights(std::pair<Mat, Mat>& tmp) const;
+  // The start of both backward passes: through out_proj (dW_out; its bias grad is
+  // accumulated), then through attend() to dq (B*T, C), dk, dv (B*S, C).
+  struct QkvGrads {
+    Mat dW_out, dq, dk, dv;
+  };
+  QkvGrads backward_to_qkv(const Mat& dy, const Cache& cache);
   using ConstView = Eigen::Ref<const Mat, 0, Eigen::OuterStride<>>;
   Mat attend(const ConstView& q, const ConstView& k, const ConstView& v, int batch, int t, int s,
              const AttentionMask& mask, Cache* cache) const;
