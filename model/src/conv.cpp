@@ -19,49 +19,52 @@ void check_conv(const Mat& x, const Conv2dShape& s) {
   if (s.out_height() <= 0 || s.out_width() <= 0)
     throw ModelError(ErrorKind::kInvalidArgument, "conv2d: input smaller than the kernel");
 }
+
+// Calls f(col_row, in_row, tap) for every kernel tap of every output pixel that lands
+// inside the input (taps on the zero padding are skipped), in the order b, oy, ox, ky, kx:
+// col_row is the output pixel's row of the im2col matrix, in_row the input pixel's row
+// and tap = ky * k + kx.
+template <class F>
+void for_each_tap(const Conv2dShape& s, F&& f) {
+  const int ho = s.out_height(), wo = s.out_width(), k = s.kernel;
+  for (int b = 0; b < s.batch; ++b)
+    for (int oy = 0; oy < ho; ++oy)
+      for (int ox = 0; ox < wo; ++ox) {
+        const Eigen::Index col_row = (static_cast<Eigen::Index>(b) * ho + oy) * wo + ox;
+        for (int ky = 0; ky < k; ++ky) {
+          const int iy = oy * s.stride - s.padding + ky;
+          if (iy < 0 || iy >= s.height) continue;
+          for (int kx = 0; kx < k; ++kx) {
+            const int ix = ox * s.stride - s.padding + kx;
+            if (ix < 0 || ix >= s.width) continue;
+            f(col_row, (static_cast<Eigen::Index>(b) * s.height + iy) * s.width + ix, ky * k + kx);
+          }
+        }
+      }
+}
 }  // namespace
 
 Mat im2col(const Mat& x, const Conv2dShape& s) {
   check_conv(x, s);
-  const int ho = s.out_height(), wo = s.out_width(), k = s.kernel, c = s.in_channels;
-  Mat cols = Mat::Zero(static_cast<Eigen::Index>(s.batch) * ho * wo, c * k * k);
-  for (int b = 0; b < s.batch; ++b)
-    for (int oy = 0; oy < ho; ++oy)
-      for (int ox = 0; ox < wo; ++ox) {
-        float* dst = cols.row((static_cast<Eigen::Index>(b) * ho + oy) * wo + ox).data();
-        for (int ky = 0; ky < k; ++ky) {
-          const int iy = oy * s.stride - s.padding + ky;
-          if (iy < 0 || iy >= s.height) continue;
-          for (int kx = 0; kx < k; ++kx) {
-            const int ix = ox * s.stride - s.padding + kx;
-            if (ix < 0 || ix >= s.width) continue;
-            const float* src = x.row((static_cast<Eigen::Index>(b) * s.height + iy) * s.width + ix).data();
-            // PyTorch weight order (c, ky, kx)
-            for (int ch = 0; ch < c; ++ch) dst[(ch * k + ky) * k + kx] = src[ch];
-          }
-        }
-      }
+  const int k = s.kernel, c = s.in_channels;
+  Mat cols = Mat::Zero(static_cast<Eigen::Index>(s.batch) * s.out_height() * s.out_width(), c * k * k);
+  for_each_tap(s, [&](Eigen::Index col_row, Eigen::Index in_row, int tap) {
+    float* dst = cols.row(col_row).data();
+    const float* src = x.row(in_row).data();
+    // PyTorch weight order (c, ky, kx)
+    for (int ch = 0; ch < c; ++ch) dst[ch * k * k + tap] = src[ch];
+  });
   return cols;
 }
 
 Mat col2im(const Mat& dcols, const Conv2dShape& s) {
-  const int ho = s.out_height(), wo = s.out_width(), k = s.kernel, c = s.in_channels;
+  const int k = s.kernel, c = s.in_channels;
   Mat dx = Mat::Zero(static_cast<Eigen::Index>(s.batch) * s.height * s.width, c);
-  for (int b = 0; b < s.batch; ++b)
-    for (int oy = 0; oy < ho; ++oy)
-      for (int ox = 0; ox < wo; ++ox) {
-        const float* src = dcols.row((static_cast<Eigen::Index>(b) * ho + oy) * wo + ox).data();
-        for (int ky = 0; ky < k; ++ky) {
-          const int iy = oy * s.stride - s.padding + ky;
-          if (iy < 0 || iy >= s.height) continue;
-          for (int kx = 0; kx < k; ++kx) {
-            const int ix = ox * s.stride - s.padding + kx;
-            if (ix < 0 || ix >= s.width) continue;
-            float* dst = dx.row((static_cast<Eigen::Index>(b) * s.height + iy) * s.width + ix).data();
-            for (int ch = 0; ch < c; ++ch) dst[ch] += src[(ch * k + ky) * k + kx];
-          }
-        }
-      }
+  for_each_tap(s, [&](Eigen::Index col_row, Eigen::Index in_row, int tap) {
+    const float* src = dcols.row(col_row).data();
+    float* dst = dx.row(in_row).data();
+    for (int ch = 0; ch < c; ++ch) dst[ch] += src[ch * k * k + tap];
+  });
   return dx;
 }
 
