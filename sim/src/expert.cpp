@@ -240,9 +240,8 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
   double best_cost = std::numeric_limits<double>::infinity();
   Candidate best;
   Rollout best_roll;
-  std::vector<Candidate> extra;  // line up with the route on the spot, then go
-  for (double sp : {0.25, 0.5, 0.75}) extra.push_back({0.0, false, sp * cfg.v_max, true});
-  for (const Candidate& c : extra) {
+  // Rolls candidate c out and keeps it when it costs less than the best so far.
+  auto consider = [&](const Candidate& c) {
     Rollout r = roll_candidate(world, c, ctx.d_pref, steps, fine_dt, cfg);
     const double cost = rollout_cost(r, ctx, people, fine_dt) + hysteresis_cost(c.target, c.speed, previous, cfg.weights);
     if (cost < best_cost - 1e-9) {
@@ -250,21 +249,12 @@ ExpertPlan expert_plan(const World& world, const ExpertConfig& cfg, const Expert
       best = c;
       best_roll = std::move(r);
     }
-  }
-  for (double off : offsets) {
-    for (int ret = 0; ret < 2; ++ret) {
-      for (double sp : speeds) {
-        Candidate c{off, ret == 1, sp * cfg.v_max};
-        Rollout r = roll_candidate(world, c, ctx.d_pref, steps, fine_dt, cfg);
-        const double cost = rollout_cost(r, ctx, people, fine_dt) + hysteresis_cost(c.target, c.speed, previous, cfg.weights);
-        if (cost < best_cost - 1e-9) {
-          best_cost = cost;
-          best = c;
-          best_roll = std::move(r);
-        }
-      }
-    }
-  }
+  };
+  // Line up with the route on the spot, then go.
+  for (double sp : {0.25, 0.5, 0.75}) consider({0.0, false, sp * cfg.v_max, true});
+  for (double off : offsets)
+    for (int ret = 0; ret < 2; ++ret)
+      for (double sp : speeds) consider({off, ret == 1, sp * cfg.v_max});
 
   ExpertPlan plan;
   plan.cost = best_cost;
