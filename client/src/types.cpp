@@ -15,29 +15,24 @@ using json = nlohmann::json;
 
 [[noreturn]] void bad(const std::string& what) { throw BadResponseError(200, "bad_response", what); }
 
-std::string str(const json& j, const char* key) {
-  auto it = j.find(key);
-  if (it == j.end() || it->is_null()) return "";
-  if (it->is_string()) return it->get<std::string>();
-  return it->dump();
-}
+// A field as text (a string as it is, another value as its JSON); nullopt when absent or null.
 std::optional<std::string> opt_str(const json& j, const char* key) {
   auto it = j.find(key);
   if (it == j.end() || it->is_null()) return std::nullopt;
   return it->is_string() ? it->get<std::string>() : it->dump();
 }
+std::string str(const json& j, const char* key) { return opt_str(j, key).value_or(""); }
 double num(const json& j, const char* key, double dflt = 0) {
   auto it = j.find(key);
   return it != j.end() && it->is_number() ? it->get<double>() : dflt;
-}
-std::int64_t int64(const json& j, const char* key, std::int64_t dflt = 0) {
-  auto it = j.find(key);
-  return it != j.end() && it->is_number() ? it->get<std::int64_t>() : dflt;
 }
 std::optional<std::int64_t> opt_int64(const json& j, const char* key) {
   auto it = j.find(key);
   if (it == j.end() || !it->is_number()) return std::nullopt;
   return it->get<std::int64_t>();
+}
+std::int64_t int64(const json& j, const char* key, std::int64_t dflt = 0) {
+  return opt_int64(j, key).value_or(dflt);
 }
 json obj(const json& j, const char* key) {
   auto it = j.find(key);
