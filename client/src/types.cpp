@@ -3,6 +3,7 @@
 
 #include <cctype>
 #include <cstring>
+#include <initializer_list>
 
 #include "olivia/base/base64.hpp"
 #include "olivia/base/file_io.hpp"
@@ -37,6 +38,14 @@ std::int64_t int64(const json& j, const char* key, std::int64_t dflt = 0) {
 json obj(const json& j, const char* key) {
   auto it = j.find(key);
   return it != j.end() && !it->is_null() ? *it : json::object();
+}
+// The first of `keys` whose value is an array, or nullptr when none is.
+const json* first_array(const json& j, std::initializer_list<const char*> keys) {
+  for (const char* key : keys) {
+    auto it = j.find(key);
+    if (it != j.end() && it->is_array()) return &*it;
+  }
+  return nullptr;
 }
 void need_object(const json& j, const char* what) {
   if (!j.is_object()) bad(std::string(what) + ": expected a JSON object");
@@ -206,13 +215,7 @@ RetrieveResult RetrieveResult::from_json(const json& j) {
   RetrieveResult r;
   r.raw = j;
   r.model_version = str(j, "model_version");
-  const json* list = nullptr;
-  for (const char* key : {"results", "captions", "neighbours", "neighbors", "matches"}) {
-    if (j.contains(key) && j[key].is_array()) {
-      list = &j[key];
-      break;
-    }
-  }
+  const json* list = first_array(j, {"results", "captions", "neighbours", "neighbors", "matches"});
   if (!list) bad("retrieve: no results array");
   for (const auto& e : *list) {
     RetrievedCaption c;
@@ -289,13 +292,7 @@ ImportResult ImportResult::from_json(const json& j) {
   r.raw = j;
   const json* list = &j;
   if (j.is_object()) {
-    list = nullptr;
-    for (const char* key : {"results", "lines"}) {
-      if (j.contains(key) && j[key].is_array()) {
-        list = &j[key];
-        break;
-      }
-    }
+    list = first_array(j, {"results", "lines"});
     if (!list) bad("captions import: no per-line results");
   } else if (!j.is_array()) {
     bad("captions import: expected an object or an array");
