@@ -20,7 +20,7 @@ std::vector<AuditEntry> list_audit(Reader& r, const Page& p) {
   auto st = sql(r).prepare(
       "SELECT id, at, actor, action, subject, detail FROM audit_log WHERE id > ?1 ORDER BY id "
       "LIMIT ?2");
-  st.bind(1, p.cursor.value_or(0)).bind(2, p.limit);
+  bind_page(st, 1, p);
   std::vector<AuditEntry> out;
   while (st.step()) {
     out.push_back({st.col_int(0), st.col_text(1), st.col_text(2), st.col_text(3), st.col_text(4),

@@ -131,8 +131,7 @@ std::optional<CaptionRecord> find_caption(Reader& r, std::int64_t image_id,
       " FROM captions WHERE image_id = ?1 AND long_text = ?2 AND short_text = ?3 AND source = ?4"
       " ORDER BY id LIMIT 1");
   st.bind(1, image_id).bind(2, long_text).bind(3, short_text).bind(4, source);
-  if (!st.step()) return std::nullopt;
-  return caption_from(st);
+  return first_row(st, caption_from);
 }
 
 bool has_live_caption_from(Reader& r, std::int64_t image_id, const std::string& source) {
@@ -146,8 +145,7 @@ bool has_live_caption_from(Reader& r, std::int64_t image_id, const std::string& 
 std::optional<CaptionRecord> get_caption(Reader& r, std::int64_t id) {
   auto st = sql(r).prepare(std::string("SELECT ") + kCaptionCols + " FROM captions WHERE id = ?1");
   st.bind(1, id);
-  if (!st.step()) return std::nullopt;
-  return caption_from(st);
+  return first_row(st, caption_from);
 }
 
 std::vector<CaptionRevision> caption_revisions(Reader& r, std::int64_t id) {
@@ -197,10 +195,9 @@ std::vector<CaptionRecord> list_captions(Reader& r, const CaptionFilter& f, cons
       " FROM captions WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR source = ?2)"
       " AND (?3 IS NULL OR image_id = ?3) AND id > ?4 ORDER BY id LIMIT ?5");
   st.bind(1, name_or_null(f.status));
-  st.bind(2, f.source).bind(3, f.image_id).bind(4, p.cursor.value_or(0)).bind(5, p.limit);
-  std::vector<CaptionRecord> out;
-  while (st.step()) out.push_back(caption_from(st));
-  return out;
+  st.bind(2, f.source).bind(3, f.image_id);
+  bind_page(st, 4, p);
+  return all_rows(st, caption_from);
 }
 
 std::vector<TrainingPair> captioned_batch(Reader& r, int limit) {

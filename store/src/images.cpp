@@ -80,15 +80,13 @@ std::pair<std::int64_t, bool> insert_image(Writer& w, const NewImage& img) {
 std::optional<ImageRecord> get_image(Reader& r, std::int64_t id) {
   auto st = sql(r).prepare(std::string("SELECT ") + kImageCols + " FROM images WHERE id = ?1");
   st.bind(1, id);
-  if (!st.step()) return std::nullopt;
-  return image_from(st);
+  return first_row(st, image_from);
 }
 
 std::optional<ImageRecord> find_image_by_sha(Reader& r, const std::string& sha256) {
   auto st = sql(r).prepare(std::string("SELECT ") + kImageCols + " FROM images WHERE sha256 = ?1");
   st.bind(1, sha256);
-  if (!st.step()) return std::nullopt;
-  return image_from(st);
+  return first_row(st, image_from);
 }
 
 std::vector<ImageRecord> list_images(Reader& r, const ImageFilter& f, const Page& p) {
@@ -97,10 +95,9 @@ std::vector<ImageRecord> list_images(Reader& r, const ImageFilter& f, const Page
       " FROM images WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR robot_id = ?2)"
       " AND id > ?3 ORDER BY id LIMIT ?4");
   st.bind(1, name_or_null(f.status));
-  st.bind(2, f.robot_id).bind(3, p.cursor.value_or(0)).bind(4, p.limit);
-  std::vector<ImageRecord> out;
-  while (st.step()) out.push_back(image_from(st));
-  return out;
+  st.bind(2, f.robot_id);
+  bind_page(st, 3, p);
+  return all_rows(st, image_from);
 }
 
 bool delete_image(Writer& w, std::int64_t id) {

@@ -88,16 +88,14 @@ std::int64_t enqueue_job(Writer& w, const std::string& kind, const nlohmann::jso
 std::optional<JobRecord> get_job(Reader& r, std::int64_t id) {
   auto st = sql(r).prepare(std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ?1");
   st.bind(1, id);
-  if (!st.step()) return std::nullopt;
-  return job_from(st);
+  return first_row(st, job_from);
 }
 
 std::optional<JobRecord> latest_job(Reader& r, const std::string& kind) {
   auto st = sql(r).prepare(std::string("SELECT ") + kJobCols +
                            " FROM jobs WHERE kind = ?1 ORDER BY id DESC LIMIT 1");
   st.bind(1, kind);
-  if (!st.step()) return std::nullopt;
-  return job_from(st);
+  return first_row(st, job_from);
 }
 
 std::vector<JobRecord> list_jobs(Reader& r, const JobFilter& f, const Page& p) {
@@ -106,10 +104,9 @@ std::vector<JobRecord> list_jobs(Reader& r, const JobFilter& f, const Page& p) {
       " FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR kind = ?2) AND id > ?3"
       " ORDER BY id LIMIT ?4");
   st.bind(1, name_or_null(f.state));
-  st.bind(2, f.kind).bind(3, p.cursor.value_or(0)).bind(4, p.limit);
-  std::vector<JobRecord> out;
-  while (st.step()) out.push_back(job_from(st));
-  return out;
+  st.bind(2, f.kind);
+  bind_page(st, 3, p);
+  return all_rows(st, job_from);
 }
 
 std::vector<std::pair<JobState, std::int64_t>> count_jobs_by_state(Reader& r) {

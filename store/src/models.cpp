@@ -52,21 +52,17 @@ void insert_model(Writer& w, const ModelRecord& m) {
 std::optional<ModelRecord> get_model(Reader& r, const std::string& version) {
   auto st = sql(r).prepare(std::string("SELECT ") + kModelCols + " FROM models WHERE version = ?1");
   st.bind(1, version);
-  if (!st.step()) return std::nullopt;
-  return model_from(st);
+  return first_row(st, model_from);
 }
 
 std::vector<ModelRecord> list_models(Reader& r) {
   auto st = sql(r).prepare(std::string("SELECT ") + kModelCols + " FROM models ORDER BY version");
-  std::vector<ModelRecord> out;
-  while (st.step()) out.push_back(model_from(st));
-  return out;
+  return all_rows(st, model_from);
 }
 
 std::optional<ModelRecord> active_model(Reader& r) {
   auto st = sql(r).prepare(std::string("SELECT ") + kModelCols + " FROM models WHERE active = 1");
-  if (!st.step()) return std::nullopt;
-  return model_from(st);
+  return first_row(st, model_from);
 }
 
 void set_active_model(Writer& w, const std::string& version) {

@@ -135,6 +135,27 @@ std::optional<std::string> name_or_null(const std::optional<E>& v) {
   return v ? std::optional<std::string>(to_string(*v)) : std::nullopt;
 }
 
+// The first row of `st` read by `from`, or nullopt when there is none.
+template <class From>
+auto first_row(Statement& st, From from) -> std::optional<decltype(from(st))> {
+  if (!st.step()) return std::nullopt;
+  return from(st);
+}
+
+// Every row of `st`, each read by `from`.
+template <class From>
+auto all_rows(Statement& st, From from) -> std::vector<decltype(from(st))> {
+  std::vector<decltype(from(st))> out;
+  while (st.step()) out.push_back(from(st));
+  return out;
+}
+
+// A keyset page (`... id > ?n ORDER BY id LIMIT ?m`, m = n + 1): binds the cursor (the
+// last id of the previous page, 0 for the first) at n and the limit at n + 1.
+inline void bind_page(Statement& st, int n, const Page& p) {
+  st.bind(n, p.cursor.value_or(0)).bind(n + 1, p.limit);
+}
+
 // The connection under a transaction's Reader or Writer.
 inline Connection& sql(Reader& r) {
   return *r.c_;

@@ -45,16 +45,13 @@ bool revoke_token(Writer& w, const std::string& name) {
 std::optional<TokenRecord> live_token(Reader& r, const std::string& name) {
   auto st = sql(r).prepare(std::string(kColumns) + " WHERE name = ?1 AND revoked_at IS NULL");
   st.bind(1, name);
-  if (!st.step()) return std::nullopt;
-  return token_row(st);
+  return first_row(st, token_row);
 }
 
 std::vector<TokenRecord> list_tokens(Reader& r, bool live_only) {
   auto st = sql(r).prepare(std::string(kColumns) + (live_only ? " WHERE revoked_at IS NULL" : "") +
                            " ORDER BY id");
-  std::vector<TokenRecord> out;
-  while (st.step()) out.push_back(token_row(st));
-  return out;
+  return all_rows(st, token_row);
 }
 
 }  // namespace olivia::store
