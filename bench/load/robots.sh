@@ -35,6 +35,7 @@ URL="http://127.0.0.1:$PORT"
 W="$(mktemp -d /tmp/olivia-robots.XXXXXX)"
 cleanup() { [ -n "${DAEMON:-}" ] && kill "$DAEMON" 2>/dev/null; wait 2>/dev/null; rm -rf "$W"; }
 trap cleanup EXIT
+. "$ROOT/bench/load/daemon.sh"
 
 FRAMES="${FRAMES:-sim}"
 LABEL="$FRAMES"  # the "frames" field of each JSON line
@@ -43,9 +44,7 @@ if [ -n "${BODIES:-}" ]; then
 else
   case "$FRAMES" in
     sim)
-      "$BUILD/client/olivia" sim generate --out "$W/frames" --split test --episodes 8 --frames-per-episode 8 \
-        --seed 11 --threads 2 >/dev/null 2>&1
-      python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
+      sim_bodies 11 2
       ;;
     *x*)
       [ -x "$BUILD/bench/make_frames" ] || {
@@ -60,14 +59,8 @@ else
   echo "frames $FRAMES, $KIND bodies of $(du -k "$BODIES"/body-000.$([ "$KIND" = json ] && echo json || echo multipart) | cut -f1) KB (the first)" >&2
 fi
 # Several slow clients and 80 robots come from one address.
-"$BUILD/server/oliviad" --listen "127.0.0.1:$PORT" --data "$W/data" --model "$MODEL" --log-level warn \
-  ${DAEMON_ARGS:-} > "$W/daemon.log" 2>&1 &
-DAEMON=$!
-for _ in $(seq 1 600); do
-  curl -fs "$URL/readyz" >/dev/null 2>&1 && break
-  sleep 0.1
-done
-curl -fs "$URL/readyz" >/dev/null || { echo "oliviad did not become ready" >&2; cat "$W/daemon.log" >&2; exit 1; }
+# shellcheck disable=SC2086  # DAEMON_ARGS: several flags
+start_daemon ${DAEMON_ARGS:-}
 python3 "$ROOT/bench/load/robots.py" "$URL" "$BODIES" --robots 4 --seconds 3 --kind "$KIND" >/dev/null  # warm-up
 
 cpu_ticks() { awk '{print $14 + $15}' "/proc/$DAEMON/stat"; }

@@ -31,18 +31,11 @@ command -v wrk >/dev/null || { echo "wrk is missing (scripts/bootstrap installs 
 W="$(mktemp -d /tmp/olivia-load.XXXXXX)"
 cleanup() { [ -n "${DAEMON:-}" ] && kill "$DAEMON" 2>/dev/null; wait 2>/dev/null; rm -rf "$W"; }
 trap cleanup EXIT
+. "$ROOT/bench/load/daemon.sh"
 
-"$BUILD/client/olivia" sim generate --out "$W/frames" --split test --episodes 8 --frames-per-episode 8 \
-  --seed 11 --threads 2 >/dev/null 2>&1
-python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
-"$BUILD/server/oliviad" --listen "127.0.0.1:$PORT" --data "$W/data" --model "$MODEL" --log-level warn \
-  ${DAEMON_ARGS:-} > "$W/daemon.log" 2>&1 &
-DAEMON=$!
-for _ in $(seq 1 600); do
-  curl -fs "$URL/readyz" >/dev/null 2>&1 && break
-  sleep 0.1
-done
-curl -fs "$URL/readyz" >/dev/null || { echo "oliviad did not become ready" >&2; cat "$W/daemon.log" >&2; exit 1; }
+sim_bodies 11 2
+# shellcheck disable=SC2086  # DAEMON_ARGS: several flags
+start_daemon ${DAEMON_ARGS:-}
 export BODIES_DIR="$W/bodies"
 wrk -t1 -c1 -d3s -s "$ROOT/bench/load/plan.lua" "$URL" >/dev/null  # warm-up
 

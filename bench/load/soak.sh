@@ -16,10 +16,9 @@ URL="http://127.0.0.1:$PORT"
 W="$(mktemp -d /tmp/olivia-soak.XXXXXX)"
 cleanup() { kill ${WRK:-} ${DAEMON:-} 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$W"; }
 trap cleanup EXIT
+. "$ROOT/bench/load/daemon.sh"
 
-"$BUILD/client/olivia" sim generate --out "$W/frames" --split test --episodes 8 --frames-per-episode 8 \
-  --seed 12 --threads 1 >/dev/null 2>&1
-python3 "$ROOT/bench/load/make_bodies.py" "$W/frames" "$W/bodies" 64 >&2
+sim_bodies 12 1
 for f in "$W"/bodies/body-*0.json; do  # every tenth body goes to the buffer
   python3 -c "import json,sys; b=json.load(open(sys.argv[1])); b['store']=True; json.dump(b, open(sys.argv[1],'w'))" "$f"
 done
