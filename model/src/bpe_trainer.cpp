@@ -6,6 +6,7 @@
 #include <queue>
 #include <system_error>
 
+#include "olivia/base/file_io.hpp"
 #include "olivia/model/error.hpp"
 #include "utf8.hpp"
 
@@ -181,20 +182,7 @@ std::string format_merges(const std::vector<BpeMerge>& merges) {
 }
 
 void write_merges_file(const std::filesystem::path& path, const std::vector<BpeMerge>& merges) {
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    const std::string text = format_merges(merges);
-    out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    out.flush();
-    if (!out) throw ModelError(ErrorKind::kIo, "bpe trainer: cannot write " + tmp.string());
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw ModelError(ErrorKind::kIo, "bpe trainer: cannot rename into " + path.string());
-  }
+  write_file_atomic(path, format_merges(merges));  // temporary file, fsync, rename
 }
 
 }  // namespace olivia::model

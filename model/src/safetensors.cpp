@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "olivia/base/file_io.hpp"
 #include "olivia/model/error.hpp"
 
 namespace olivia::model {
@@ -252,17 +253,7 @@ std::string serialize_safetensors(const ParamList& params,
 
 void write_safetensors(const std::filesystem::path& path, const ParamList& params,
                        const std::map<std::string, std::string>& metadata) {
-  const std::string bytes = serialize_safetensors(params, metadata);
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw ModelError(ErrorKind::kIo, "safetensors " + tmp.string() + ": cannot write");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!out) throw ModelError(ErrorKind::kIo, "safetensors " + tmp.string() + ": write failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw ModelError(ErrorKind::kIo, "safetensors " + path.string() + ": " + ec.message());
+  write_file_atomic(path, serialize_safetensors(params, metadata));  // temporary file, fsync, rename
 }
 
 }  // namespace olivia::model

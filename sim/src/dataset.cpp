@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "olivia/base/file_io.hpp"
 #include "olivia/model/lidar_io.hpp"
 #include "olivia/sim/expert.hpp"
 #include "olivia/sim/rng.hpp"
@@ -388,19 +389,17 @@ DatasetSummary generate_dataset(const DatasetConfig& config, DatasetProgress* pr
   for (auto& t : pool) t.join();
   if (error_kind) throw SimError(*error_kind, "dataset: " + first_error);
 
-  // The manifest, in episode and frame order, written then renamed.
-  const auto tmp = config.out / "manifest.jsonl.tmp";
+  // The manifest, in episode and frame order: written last and atomically, so a set
+  // with a manifest is complete.
   DatasetSummary summary;
-  {
-    std::ofstream out(tmp);
-    for (const auto& ep : per_episode)
-      for (const auto& s : ep) {
-        out << sample_to_json(s).dump() << '\n';
-        ++summary.samples;
-      }
-    if (!out) throw SimError(ErrorKind::kIo, "dataset: cannot write " + tmp.string());
-  }
-  fs::rename(tmp, config.out / "manifest.jsonl");
+  std::string manifest;
+  for (const auto& ep : per_episode)
+    for (const auto& s : ep) {
+      manifest += sample_to_json(s).dump();
+      manifest += '\n';
+      ++summary.samples;
+    }
+  write_file_atomic(config.out / "manifest.jsonl", manifest);
   summary.episodes = config.episodes;
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;

@@ -103,8 +103,8 @@ TEST(BpeTrainer, WriteFailsCleanly) {
   olivia::test::TempDir dir;
   try {
     write_merges_file(dir / "no-such-dir" / "merges.txt", {{"a", "b"}});
-    FAIL() << "expected ModelError";
-  } catch (const ModelError& e) {
+    FAIL() << "expected an IoError";
+  } catch (const olivia::IoError& e) {  // the base library's atomic write
     EXPECT_EQ(e.kind(), ErrorKind::kIo);
   }
 }
