@@ -28,6 +28,7 @@
 #include "olivia/sim/baselines.hpp"
 #include "olivia/sim/camera.hpp"
 #include "olivia/sim/expert.hpp"
+#include "olivia/sim/metrics.hpp"
 #include "olivia/sim/scenarios.hpp"
 #include "olivia/sim/teacher.hpp"
 #include "train_stages.hpp"
@@ -45,21 +46,71 @@ struct Tables {
 struct Row {
   double mse = 0, hd = 0, psv = 0, success = 0;
   int n = 0;
+  // With a shadow planner (run_many's `shadow`): its open-loop errors against the same
+  // expert plans at the same re-plans, on the states the driving planner visited.
+  double shadow_mse = 0, shadow_hd = 0;
 };
 
 using Factory = std::function<std::unique_ptr<sim::Planner>()>;
 
-Row run_many(const std::string& family, const Factory& make, const Tables& t) {
+// Drives with `driver` and, at every re-plan, also asks `shadow` (whose plans are never
+// followed) and scores both against the same expert plan: a paired comparison of two
+// planners on identical states. The expert plan is computed as the harness computes its
+// own (the same ExpertConfig, the previous plan carried over), so the driver's figures
+// are the harness's.
+class ShadowPlanner : public sim::Planner {
+ public:
+  ShadowPlanner(std::unique_ptr<sim::Planner> driver, std::unique_ptr<sim::Planner> shadow)
+      : driver_(std::move(driver)), shadow_(std::move(shadow)) {}
+  std::string name() const override { return driver_->name(); }
+  double rate_hz() const override { return driver_->rate_hz(); }
+  void reset() override {
+    driver_->reset();
+    shadow_->reset();
+    have_prev_ = false;
+    sum_mse_ = sum_hd_ = 0;
+    plans_ = 0;
+  }
+  sim::PlannerOutput plan(const sim::World& world) override {
+    const sim::PlannerOutput out = driver_->plan(world);
+    const sim::PlannerOutput other = shadow_->plan(world);
+    const sim::ExpertPlan e = sim::expert_plan(world, sim::HarnessConfig{}.expert, have_prev_ ? &prev_ : nullptr);
+    prev_ = e;
+    have_prev_ = true;
+    sum_mse_ += sim::trajectory_mse(other.trajectory, e.trajectory);
+    sum_hd_ += sim::trajectory_hausdorff(other.trajectory, e.trajectory);
+    ++plans_;
+    return out;
+  }
+  double mse() const { return plans_ ? sum_mse_ / plans_ : 0; }
+  double hausdorff() const { return plans_ ? sum_hd_ / plans_ : 0; }
+
+ private:
+  std::unique_ptr<sim::Planner> driver_, shadow_;
+  sim::ExpertPlan prev_;
+  bool have_prev_ = false;
+  double sum_mse_ = 0, sum_hd_ = 0;
+  int plans_ = 0;
+};
+
+Row run_many(const std::string& family, const Factory& make, const Tables& t, const Factory& shadow = nullptr) {
   const TablesArgs& a = t.a;
   std::vector<sim::EpisodeMetrics> ms(t.seed_last - t.seed_first + 1);
+  std::vector<std::pair<double, double>> shadow_errors(ms.size());
   std::atomic<std::size_t> next{0};
   std::mutex mu;
   std::string err;
   auto work = [&] {
     for (std::size_t i; (i = next++) < ms.size();) {
       try {
-        auto p = make();
-        ms[i] = sim::run_episode(family, t.seed_first + i, *p);
+        if (shadow) {
+          ShadowPlanner p(make(), shadow());
+          ms[i] = sim::run_episode(family, t.seed_first + i, p);
+          shadow_errors[i] = {p.mse(), p.hausdorff()};
+        } else {
+          auto p = make();
+          ms[i] = sim::run_episode(family, t.seed_first + i, *p);
+        }
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> l(mu);
         err = e.what();
@@ -71,11 +122,14 @@ Row run_many(const std::string& family, const Factory& make, const Tables& t) {
   for (auto& t : ts) t.join();
   if (!err.empty()) throw Error(ErrorKind::kInternal, family + ": " + err);
   Row r;
-  for (const auto& m : ms) {
+  for (std::size_t i = 0; i < ms.size(); ++i) {
+    const auto& m = ms[i];
     r.mse += m.mse;
     r.hd += m.hausdorff;
     r.psv += m.psv_025;
     r.success += m.success ? 1 : 0;
+    r.shadow_mse += shadow_errors[i].first;
+    r.shadow_hd += shadow_errors[i].second;
     ++r.n;
   }
   if (r.n) {
@@ -83,6 +137,8 @@ Row run_many(const std::string& family, const Factory& make, const Tables& t) {
     r.hd /= r.n;
     r.psv /= r.n;
     r.success /= r.n;
+    r.shadow_mse /= r.n;
+    r.shadow_hd /= r.n;
   }
   return r;
 }
@@ -154,9 +210,11 @@ std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, cons
   batch.long_tokens = p.tokenize(b.captions);
   batch.n = b.n;
   const model::RetrievalScore before = model::evaluate_retrieval(*clip, batch);
-  model::llu_update(*clip, batch, a.llu, [](int step, double loss) {
-    std::cerr << "llu step " << step << " SIT loss " << loss << "\n";
-  });
+  // The daemon's anchor: the batch's own frames (and its probe set, empty here).
+  const model::LluAnchor anchor = model::make_llu_anchor(*clip, b.images, b.n);
+  model::llu_update(
+      *clip, batch, a.llu, [](int step, double loss) { std::cerr << "llu step " << step << " SIT loss " << loss << "\n"; },
+      &anchor);
   const model::RetrievalScore after = model::evaluate_retrieval(*clip, batch);
   const model::LluGate gate = model::llu_gate(before, after, {}, {}, 0, a.llu);
   std::cerr << "llu gate " << (gate.passed() ? "passed" : "REJECTED (" + gate.reason() + ")") << ": loss "
@@ -188,16 +246,23 @@ int table2(const Tables& t) {
   }
   std::cout << "Held-out family: " << a.held_out << ", seeds " << t.seed_first << ".." << t.seed_last
             << "; LLU buffer |B| = " << a.buffer << " frames from seeds " << a.buffer_seed << "+\n\n"
-            << "| model | MSE before | MSE after LLU | Hausdorff before | Hausdorff after | PSV before | PSV after |\n"
-               "|---|---|---|---|---|---|---|\n";
+            << "MSE and Hausdorff: open-loop against the expert at every re-plan of each planner's own\n"
+               "closed-loop path; \"same states\": the updated model asked at the re-plans of the model\n"
+               "before the update (its plans not followed), a paired comparison of the two.\n\n"
+            << "| model | MSE before | MSE after LLU | MSE after, same states | Hausdorff before | Hausdorff after | "
+               "Hausdorff after, same states | PSV before | PSV after |\n"
+               "|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& [label, load] : models) {
     auto before = load();
     const Buffer buf = make_buffer(*before, a);
     auto after = llu_update(*before, buf, a);
-    const Row r0 = run_many(a.held_out, [&] { return make_model_planner(before, false, "model"); }, t);
+    const Row r0 = run_many(
+        a.held_out, [&] { return make_model_planner(before, false, "model"); }, t,
+        [&] { return make_model_planner(after, false, "model"); });
     const Row r1 = run_many(a.held_out, [&] { return make_model_planner(after, false, "model"); }, t);
-    std::cout << "| " << label << " | " << fmt(r0.mse) << " | " << fmt(r1.mse) << " | " << fmt(r0.hd) << " | "
-              << fmt(r1.hd) << " | " << fmt(r0.psv) << " | " << fmt(r1.psv) << " |" << std::endl;
+    std::cout << "| " << label << " | " << fmt(r0.mse) << " | " << fmt(r1.mse) << " | " << fmt(r0.shadow_mse)
+              << " | " << fmt(r0.hd) << " | " << fmt(r1.hd) << " | " << fmt(r0.shadow_hd) << " | " << fmt(r0.psv)
+              << " | " << fmt(r1.psv) << " |" << std::endl;
   }
   return kExitOk;
 }
@@ -256,6 +321,11 @@ void add_tables_options(CLI::App* app, TablesArgs& a, bool shared) {
       ->type_name("N")
       ->group(group);
   app->add_option("--llu-lr", a.llu.lr, "LLU learning rate (oliviad --llu-lr)")->check(at_least(0))->type_name("LR")->group(group);
+  app->add_option("--llu-anchor", a.llu.anchor_weight,
+                  "LLU anchor weight: keeps the batch frames' E_I where they were (oliviad --llu-anchor)")
+      ->check(at_least(0))
+      ->type_name("W")
+      ->group(group);
 }
 
 namespace {

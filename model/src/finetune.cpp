@@ -98,8 +98,17 @@ int sc_clip_epoch(ClipModel& clip, AdamW& opt, const CaptionedImages& set, const
 
 // ---- Eq. 4: the LLU --------------------------------------------------------------
 
+LluAnchor make_llu_anchor(const ClipModel& clip, std::vector<float> images, int n) {
+  LluAnchor a;
+  a.images = std::move(images);
+  a.n = n;
+  a.embeddings = n > 0 ? l2_normalize_forward(clip.visual.encode(a.images, n)) : Mat();
+  return a;
+}
+
 LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTuneSettings& s,
-                     const std::function<void(int, double)>& on_step) {
+                     const std::function<void(int, double)>& on_step, const LluAnchor* anchor) {
+  const bool anchored = anchor && anchor->n > 0 && s.anchor_weight > 0;
   check_batch(batch, 2, false, "llu_update");
   // mu is frozen (Eq. 4): AdamW skips it; restored however the loop ends.
   struct Freeze {
@@ -121,6 +130,11 @@ LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTu
     const SitLossResult r = sit_loss(img, txt, logit_scale, true);     // Eq. 4, mean over the batch
     clip.visual.backward(r.d_image, ic);
     clip.text.backward(r.d_text, tc);
+    if (anchored) {
+      ImageEncoder::Cache ac;
+      const Mat e = clip.visual.forward(anchor->images, anchor->n, &ac);
+      clip.visual.backward(anchor_loss(e, anchor->embeddings, s.anchor_weight).d_embedding, ac);
+    }
     clip_grad_norm(ps, s.max_grad_norm);
     opt.step(ps);
     if (step == 1) res.loss_first = r.loss;

@@ -128,4 +128,21 @@ SitLossResult sit_loss(const Mat& image, const Mat& text, float logit_scale, boo
   return r;
 }
 
+AnchorLossResult anchor_loss(const Mat& embedding, const Mat& anchor, float weight) {
+  check_pair(embedding, anchor, "anchor_loss");
+  AnchorLossResult r;
+  const Eigen::Index n = embedding.rows();
+  if (n == 0) {
+    r.d_embedding = Mat::Zero(0, embedding.cols());
+    return r;
+  }
+  RowVec norms;
+  const Mat y = l2_normalize_forward(embedding, &norms);
+  const Mat diff = y - anchor;
+  const float scale = weight / static_cast<float>(n);
+  r.loss = static_cast<double>(scale) * static_cast<double>(diff.squaredNorm());
+  r.d_embedding = l2_normalize_backward(2.0f * scale * diff, y, norms);
+  return r;
+}
+
 }  // namespace olivia::model

@@ -231,6 +231,10 @@ const std::vector<Option>& options() {
     t.push_back(number("--llu-probe-drop", "OLIVIA_LLU_PROBE_DROP",
                        "llu_update gate: largest allowed drop of the probe set's top-1 retrieval (0..1)",
                        &ServerConfig::llu_probe_drop, 0.0, 1.0));
+    t.push_back(number("--llu-anchor", "OLIVIA_LLU_ANCHOR",
+                       "llu_update: weight of the term keeping the E_I of the batch and probe frames where "
+                       "they were (the frozen TPN reads E_I); 0: none",
+                       &ServerConfig::llu_anchor, 0.0, 1e6));
     t.push_back(number("--buffer-queue", "OLIVIA_BUFFER_QUEUE",
                        "plan frames waiting to enter the LLU buffer; past it they are dropped",
                        &ServerConfig::buffer_queue, 1, 100000));

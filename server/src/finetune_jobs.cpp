@@ -38,6 +38,7 @@ model::FineTuneSettings job_settings(const ServerConfig& config, const nlohmann:
   s.lr = static_cast<float>(params.value("lr", config.llu_lr));
   s.llu_steps = params.value("steps", config.llu_steps);
   s.max_probe_drop = config.llu_probe_drop;
+  s.anchor_weight = static_cast<float>(config.llu_anchor);
   return s;
 }
 

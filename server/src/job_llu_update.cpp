@@ -52,11 +52,19 @@ nlohmann::json JobService::run_llu_update(JobContext& ctx) {
   const int steps = settings.llu_steps;
   double loss = 0;
   nlohmann::json loss_curve = nlohmann::json::array();  // [step, loss] of every step: the console's chart
-  model::llu_update(*clip, batch.pairs, settings, [&](int step, double step_loss) {
-    loss = step_loss;
-    loss_curve.push_back({step, step_loss});
-    ctx.step(0.05 + 0.75 * step / steps, step, loss);
-  });
+  // The anchor: the batch's and the probe's frames, their E_I kept where the parent put
+  // them (the frozen TPN reads E_I; model/finetune.hpp).
+  std::vector<float> anchor_images = batch.pairs.images;
+  anchor_images.insert(anchor_images.end(), probe.pairs.images.begin(), probe.pairs.images.end());
+  const model::LluAnchor anchor = model::make_llu_anchor(*clip, std::move(anchor_images), batch.n() + probe.n());
+  model::llu_update(
+      *clip, batch.pairs, settings,
+      [&](int step, double step_loss) {
+        loss = step_loss;
+        loss_curve.push_back({step, step_loss});
+        ctx.step(0.05 + 0.75 * step / steps, step, loss);
+      },
+      &anchor);
   const model::RetrievalScore after_batch = model::evaluate_retrieval(*clip, batch.pairs);
   const model::RetrievalScore after_probe = model::evaluate_retrieval(*clip, probe.pairs);
   const model::LluGate gate =
@@ -76,6 +84,7 @@ nlohmann::json JobService::run_llu_update(JobContext& ctx) {
                             {"steps", steps},
                             {"loss_curve", loss_curve},
                             {"lr", settings.lr},
+                            {"anchor_weight", settings.anchor_weight},
                             {"gate_passed", gate.passed()}};
   if (!gate.passed()) {
     throw Error(ErrorKind::kConflict, "quality gate rejected the update: " + gate.reason() +

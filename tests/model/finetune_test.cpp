@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "olivia/model/error.hpp"
+#include "olivia/model/ops.hpp"
 #include "test_support.hpp"
 #include "tiny_clip.hpp"
 
@@ -51,6 +52,7 @@ TEST(FineTuneSettings, DefaultsAreWhatTheDaemonShips) {
   EXPECT_FLOAT_EQ(s.label_smoothing, 0.1f);
   EXPECT_EQ(s.pca_components, 32);
   EXPECT_FLOAT_EQ(s.max_logit_scale, std::log(100.0f));
+  EXPECT_FLOAT_EQ(s.anchor_weight, 100.0f);  // chosen on validation seeds (BENCHMARKS.md "Table II")
   EXPECT_EQ(s.adamw().lr, s.lr);
   EXPECT_EQ(s.adamw().weight_decay, s.weight_decay);
   EXPECT_EQ(s.sc_clip_loss().pca_components, s.pca_components);
@@ -90,6 +92,46 @@ TEST(LluUpdate, LowersTheEq4LossOnItsBatchAndKeepsTheTemperature) {
   EXPECT_LT(after.loss, before.loss - 1e-3) << before.loss << " -> " << after.loss;
   EXPECT_EQ(clip->logit_scale.value(0, 0), mu);  // frozen (Eq. 4)
   EXPECT_TRUE(clip->logit_scale.requires_grad);  // and given back
+}
+
+// The anchor keeps the anchored frames' E_I nearer where they were than an update
+// without it, and the update still lowers its loss (the text side and what of F_I the
+// anchor leaves free do the work).
+TEST(LluUpdate, TheAnchorHoldsTheAnchoredEmbeddings) {
+  const auto batch = pairs(6, 2);
+  const auto others = pairs(4, 9);
+  std::vector<float> anchored = batch.images;
+  anchored.insert(anchored.end(), others.images.begin(), others.images.end());
+  auto drift = [&](float weight, double* loss_drop) {
+    auto clip = om::ClipModel::random(tiny(), 3);
+    const om::LluAnchor anchor = om::make_llu_anchor(*clip, anchored, 10);
+    EXPECT_EQ(anchor.embeddings.rows(), 10);
+    om::FineTuneSettings s;
+    s.lr = 3e-3f;
+    s.llu_steps = 8;
+    s.anchor_weight = weight;
+    const auto before = om::evaluate_retrieval(*clip, batch);
+    om::llu_update(*clip, batch, s, {}, &anchor);
+    *loss_drop = before.loss - om::evaluate_retrieval(*clip, batch).loss;
+    const Mat now = om::l2_normalize_forward(clip->visual.encode(anchored, 10));
+    return (now - anchor.embeddings).rowwise().norm().mean();
+  };
+  double drop_free = 0, drop_held = 0;
+  const double free = drift(0.0f, &drop_free), held = drift(100.0f, &drop_held);
+  EXPECT_LT(held, 0.5 * free) << free << " vs " << held;
+  EXPECT_GT(drop_held, 1e-3);
+  // weight 0 or no anchor: the same update
+  auto plain = om::ClipModel::random(tiny(), 3);
+  om::FineTuneSettings s;
+  s.lr = 3e-3f;
+  s.llu_steps = 8;
+  om::llu_update(*plain, batch, s);
+  const Mat a = om::l2_normalize_forward(plain->visual.encode(anchored, 10));
+  auto zero = om::ClipModel::random(tiny(), 3);
+  const om::LluAnchor anchor = om::make_llu_anchor(*zero, anchored, 10);
+  s.anchor_weight = 0.0f;
+  om::llu_update(*zero, batch, s, {}, &anchor);
+  EXPECT_EQ((om::l2_normalize_forward(zero->visual.encode(anchored, 10)) - a).cwiseAbs().maxCoeff(), 0.0f);
 }
 
 TEST(LluUpdate, AStopFromTheCallbackEndsTheUpdateAndUnfreezesTheTemperature) {

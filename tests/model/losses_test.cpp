@@ -121,3 +121,19 @@ TEST(SitLoss, ValueIsSumOfImageToTextCeAndGradients) {
   EXPECT_TRUE(grad_matches(r.d_image, numeric_grad(img, f, 1e-3f)));
   EXPECT_TRUE(grad_matches(r.d_text, numeric_grad(txt, f, 1e-3f)));
 }
+
+TEST(AnchorLoss, ValueAndGradient) {
+  const int n = 4, d = 10;
+  Mat emb = random_mat(n, d, 40);
+  const Mat anchor = om::l2_normalize_forward(random_mat(n, d, 41));
+  const float w = 3.0f;
+  const auto r = om::anchor_loss(emb, anchor, w);
+  const Mat y = om::l2_normalize_forward(emb);
+  EXPECT_NEAR(r.loss, w / n * (y - anchor).squaredNorm(), 1e-5);
+  auto f = [&] { return om::anchor_loss(emb, anchor, w).loss; };
+  EXPECT_TRUE(grad_matches(r.d_embedding, numeric_grad(emb, f, 1e-3f)));
+  // at the anchor: no loss, no gradient; the embedding's length does not matter
+  const auto at = om::anchor_loss(2.5f * anchor, anchor, w);
+  EXPECT_NEAR(at.loss, 0.0, 1e-10);
+  EXPECT_LT(at.d_embedding.cwiseAbs().maxCoeff(), 1e-6f);
+}

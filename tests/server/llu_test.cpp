@@ -163,6 +163,7 @@ TEST(Llu, TheDaemonsDefaultsAreTheSharedFineTuningSettings) {
   EXPECT_EQ(static_cast<float>(cfg.llu_lr), s.lr);
   EXPECT_EQ(cfg.llu_steps, s.llu_steps);
   EXPECT_EQ(cfg.llu_probe_drop, s.max_probe_drop);
+  EXPECT_EQ(static_cast<float>(cfg.llu_anchor), s.anchor_weight);
 }
 
 }  // namespace

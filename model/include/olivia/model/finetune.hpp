@@ -41,6 +41,8 @@ struct FineTuneSettings {
   float max_logit_scale = std::log(100.0f);  // Eq. 3: logit_scale (log 1/temperature) clamped to
                                              // at most ln 100 after every optimiser step (CLIP)
   double max_probe_drop = 0.05;   // LLU gate: largest allowed drop of the probe set's top-1 (0..1)
+  float anchor_weight = 100.0f;   // LLU: weight of the anchor term (anchor_loss; 0: none); chosen
+                                  // on validation seeds (BENCHMARKS.md "Table II")
 
   AdamWConfig adamw() const;           // {lr, 0.9, 0.999, 1e-8, weight_decay}
   ScClipLossConfig sc_clip_loss() const;  // {pca_components, label_smoothing}
@@ -90,8 +92,20 @@ struct LluResult {
 // on F_I and F_T over `batch` (N >= 2), logit_scale frozen (its requires_grad is
 // restored afterwards). on_step(step, loss) runs after every step (1-based) and may
 // throw to stop.
+// With `anchor` and s.anchor_weight > 0, each step also pulls the normalised E_I of the
+// anchor's images back towards where the encoder put them before the update
+// (anchor_loss): the TPN, frozen, reads E_I, so the update is kept from moving its
+// input while F_T (and what of F_I the anchor leaves free) align the new captions.
+struct LluAnchor {
+  std::vector<float> images;  // (N, 3, R, R)
+  int n = 0;
+  Mat embeddings;             // (N, D), normalised: the encoder's before the update
+};
+// The anchor of `images` (N of them) as `clip` embeds them now.
+LluAnchor make_llu_anchor(const ClipModel& clip, std::vector<float> images, int n);
 LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTuneSettings& s,
-                     const std::function<void(int step, double loss)>& on_step = {});
+                     const std::function<void(int step, double loss)>& on_step = {},
+                     const LluAnchor* anchor = nullptr);
 
 // Top-1 image -> text retrieval among the set's own long captions, and the mean Eq. 4
 // loss; forward only. Both 0 on an empty set.

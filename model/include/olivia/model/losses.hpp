@@ -47,4 +47,13 @@ struct SitLossResult {
 // gradient to the temperature). mean = true divides by N (Eq. 4 sums).
 SitLossResult sit_loss(const Mat& image, const Mat& text, float logit_scale, bool mean = false);
 
+// The LLU anchor: L = weight / N * sum_i || E_i / |E_i| - A_i ||^2, the squared distance
+// of each normalised embedding (N, D) from its anchor (N, D, normalised: where the
+// parent's encoder put it); d_embedding is dL/dE.
+struct AnchorLossResult {
+  double loss = 0.0;
+  Mat d_embedding;
+};
+AnchorLossResult anchor_loss(const Mat& embedding, const Mat& anchor, float weight);
+
 }  // namespace olivia::model

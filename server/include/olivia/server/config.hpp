@@ -64,6 +64,7 @@ struct ServerConfig {
   int llu_steps = 30;            // optimiser steps of one llu_update (Eq. 4 on the batch)
   double llu_lr = 1e-5;          // AdamW learning rate of llu_update
   double llu_probe_drop = 0.05;  // gate: largest allowed drop of probe-set top-1 retrieval
+  double llu_anchor = 100;       // weight keeping the batch's and probe's E_I where they were
   int buffer_queue = 256;        // frames waiting to enter the LLU buffer; past it they are dropped
   int job_lease_seconds = 30;    // a running job's lease; renewed at each step
   // Teacher VLM (OpenAI-compatible chat completions); empty URL = operators caption.
