@@ -582,10 +582,13 @@ TEST(CrashSafety, KillDuringActivationOrVersionWrite) {
   constexpr int kTrials = 10, kBatch = 4;
   olivia::test::TempDir models, tmp;
   const fs::path data = tmp / "var";
-  // Quick updates that pass the gate (the probe set of a random model is noise).
+  // Quick updates that pass the gate (the probe set of a random model is noise). No E_I
+  // anchor: three steps at 30x the default step size on random weights, where the
+  // anchor's pull can cost the batch its top-1 and the gate then (rightly) refuses; this
+  // test is about kills, not about what an update is worth.
   const std::vector<std::string> flags = {
       "--llu-batch", std::to_string(kBatch), "--llu-steps", "3", "--llu-lr", "3e-4", "--llu-dedup",
-      "1.0",         "--llu-probe-drop",     "1.0"};
+      "1.0",         "--llu-probe-drop",     "1.0", "--llu-anchor", "0"};
   auto d = first_start(data, lite_model(models), flags);
   ASSERT_TRUE(d);
   const auto pool = upload_frames(*d, 64, 3000);
