@@ -3,6 +3,7 @@
 #pragma once
 
 #include <atomic>
+#include <memory>
 
 #include "olivia/server/auth.hpp"
 #include "olivia/server/config.hpp"
@@ -29,6 +30,15 @@ void register_job_routes(Router& router, JobService& jobs, const ServerConfig& c
 void register_model_routes(Router& router, ModelService& models);
 // tokens, the audit log, whoami (routes_admin.cpp)
 void register_admin_routes(Router& router, TokenAuth& auth, store::Database& db, const ServerConfig& config);
+
+// Adds `fn(ctx, request)` as a route. The routes of one concern share one context
+// (the service they call, the config's limits), kept alive by the handlers the router
+// holds.
+template <class Ctx>
+void add_route(Router& router, const std::shared_ptr<Ctx>& ctx, const char* method, const char* path, Role role,
+               const char* name, Response (*fn)(Ctx&, Request&)) {
+  router.add({method, path, role, name, [ctx, fn](Request& q) { return fn(*ctx, q); }});
+}
 
 // Lists ask the store for one row more than the page holds: that row only says that
 // another page follows (so a page that is exactly full, with nothing after it, gets no

@@ -73,16 +73,12 @@ Response list_audit(AdminRoutes& r, Request& req) {
 }  // namespace
 
 void register_admin_routes(Router& router, TokenAuth& auth, store::Database& db, const ServerConfig& config) {
-  auto r = std::make_shared<AdminRoutes>(AdminRoutes{auth, db, config});
-  auto add = [&](const char* method, const char* path, Role role, const char* name,
-                 Response (*fn)(AdminRoutes&, Request&)) {
-    router.add({method, path, role, name, [r, fn](Request& q) { return fn(*r, q); }});
-  };
-  add("GET", "/v1/tokens", Role::kAdmin, "tokens_list", list_tokens);
-  add("POST", "/v1/tokens", Role::kAdmin, "tokens_create", create_token);
-  add("DELETE", "/v1/tokens/{name}", Role::kAdmin, "token_revoke", revoke_token);
-  add("GET", "/v1/audit", Role::kOperator, "audit_list", list_audit);
-  add("GET", "/v1/whoami", Role::kRobot, "whoami", who_am_i);
+  const auto r = std::make_shared<AdminRoutes>(AdminRoutes{auth, db, config});
+  add_route(router, r, "GET", "/v1/tokens", Role::kAdmin, "tokens_list", list_tokens);
+  add_route(router, r, "POST", "/v1/tokens", Role::kAdmin, "tokens_create", create_token);
+  add_route(router, r, "DELETE", "/v1/tokens/{name}", Role::kAdmin, "token_revoke", revoke_token);
+  add_route(router, r, "GET", "/v1/audit", Role::kOperator, "audit_list", list_audit);
+  add_route(router, r, "GET", "/v1/whoami", Role::kRobot, "whoami", who_am_i);
 }
 
 }  // namespace olivia::server

@@ -294,24 +294,21 @@ Response rebuild_bank(CurationRoutes& r, Request& req) {
 
 void register_curation_routes(Router& router, CurationService& curation, const ServerConfig& config,
                               const TokenAuth& auth) {
-  auto r = std::make_shared<CurationRoutes>(CurationRoutes{curation, config, auth});
-  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(CurationRoutes&, Request&)) {
-    router.add({method, path, Role::kOperator, name, [r, fn](Request& q) { return fn(*r, q); }});
-  };
-  add("GET", "/v1/images", "images_list", list_images);
-  add("POST", "/v1/images", "images_upload", upload_images);
-  add("GET", "/v1/images/{id}", "image_get", get_image);
-  add("GET", "/v1/images/{id}/content", "image_content", image_content);
-  add("DELETE", "/v1/images/{id}", "image_delete", delete_image);
-  add("POST", "/v1/images/{id}/captions", "caption_create", add_caption);
-  add("POST", "/v1/captions:import", "captions_import", import_captions);
-  add("GET", "/v1/captions", "captions_list", list_captions);
-  add("GET", "/v1/captions:export", "captions_export", export_captions);
-  add("GET", "/v1/captions/{id}", "caption_get", get_caption);
-  add("PATCH", "/v1/captions/{id}", "caption_patch", patch_caption);
-  add("POST", "/v1/teacher:run", "teacher_run", teacher_run);
-  add("GET", "/v1/bank", "bank_get", get_bank);
-  add("POST", "/v1/bank:rebuild", "bank_rebuild", rebuild_bank);
+  const auto r = std::make_shared<CurationRoutes>(CurationRoutes{curation, config, auth});
+  add_route(router, r, "GET", "/v1/images", Role::kOperator, "images_list", list_images);
+  add_route(router, r, "POST", "/v1/images", Role::kOperator, "images_upload", upload_images);
+  add_route(router, r, "GET", "/v1/images/{id}", Role::kOperator, "image_get", get_image);
+  add_route(router, r, "GET", "/v1/images/{id}/content", Role::kOperator, "image_content", image_content);
+  add_route(router, r, "DELETE", "/v1/images/{id}", Role::kOperator, "image_delete", delete_image);
+  add_route(router, r, "POST", "/v1/images/{id}/captions", Role::kOperator, "caption_create", add_caption);
+  add_route(router, r, "POST", "/v1/captions:import", Role::kOperator, "captions_import", import_captions);
+  add_route(router, r, "GET", "/v1/captions", Role::kOperator, "captions_list", list_captions);
+  add_route(router, r, "GET", "/v1/captions:export", Role::kOperator, "captions_export", export_captions);
+  add_route(router, r, "GET", "/v1/captions/{id}", Role::kOperator, "caption_get", get_caption);
+  add_route(router, r, "PATCH", "/v1/captions/{id}", Role::kOperator, "caption_patch", patch_caption);
+  add_route(router, r, "POST", "/v1/teacher:run", Role::kOperator, "teacher_run", teacher_run);
+  add_route(router, r, "GET", "/v1/bank", Role::kOperator, "bank_get", get_bank);
+  add_route(router, r, "POST", "/v1/bank:rebuild", Role::kOperator, "bank_rebuild", rebuild_bank);
 }
 
 }  // namespace olivia::server

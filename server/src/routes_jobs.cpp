@@ -154,16 +154,13 @@ Response cancel_job(JobRoutes& r, Request& req) {
 
 void register_job_routes(Router& router, JobService& jobs, const ServerConfig& config,
                          const std::atomic<bool>& draining) {
-  // Lives as long as the routes (the router holds the handlers; event streams hold it too).
-  auto r = std::make_shared<JobRoutes>(JobRoutes{jobs, config, draining});
-  auto add = [&](const char* method, const char* path, const char* name, Response (*fn)(JobRoutes&, Request&)) {
-    router.add({method, path, Role::kOperator, name, [r, fn](Request& q) { return fn(*r, q); }});
-  };
-  add("POST", "/v1/jobs", "jobs_create", create_job);
-  add("GET", "/v1/jobs", "jobs_list", list_jobs);
-  add("GET", "/v1/jobs/{id}", "job_get", get_job);
-  add("GET", "/v1/jobs/{id}/events", "job_events", job_events);
-  add("POST", "/v1/jobs/{id}/cancel", "job_cancel", cancel_job);
+  // Lives as long as the router (event streams point into it while the daemon runs).
+  const auto r = std::make_shared<JobRoutes>(JobRoutes{jobs, config, draining});
+  add_route(router, r, "POST", "/v1/jobs", Role::kOperator, "jobs_create", create_job);
+  add_route(router, r, "GET", "/v1/jobs", Role::kOperator, "jobs_list", list_jobs);
+  add_route(router, r, "GET", "/v1/jobs/{id}", Role::kOperator, "job_get", get_job);
+  add_route(router, r, "GET", "/v1/jobs/{id}/events", Role::kOperator, "job_events", job_events);
+  add_route(router, r, "POST", "/v1/jobs/{id}/cancel", Role::kOperator, "job_cancel", cancel_job);
 }
 
 }  // namespace olivia::server

@@ -15,26 +15,30 @@ std::string version_param(const Request& req) {
   return v;
 }
 
+struct ModelRoutes {
+  ModelService& models;
+};
+
 nlohmann::json model_json(const store::ModelRecord& m, const std::string& serving) {
   auto j = m.to_json();
   j["serving"] = m.version == serving;
   return j;
 }
 
-Response list_models(ModelService& models, Request&) {
-  const auto m = models.current();
+Response list_models(ModelRoutes& r, Request&) {
+  const auto m = r.models.current();
   const std::string serving = m ? m->version : "";
-  auto items = models.list();
+  auto items = r.models.list();
   nlohmann::json arr = nlohmann::json::array();
   for (const auto& r : items) arr.push_back(model_json(r, serving));
   return Response::json({{"models", arr}, {"next_cursor", nullptr}, {"serving", m ? nlohmann::json(serving) : nlohmann::json()}});
 }
 
-Response get_model(ModelService& models, Request& req) {
+Response get_model(ModelRoutes& r, Request& req) {
   const auto v = version_param(req);
-  auto rec = models.get(v);
+  auto rec = r.models.get(v);
   if (!rec) throw HttpError(ErrorKind::kNotFound, "model version '" + v + "' does not exist");
-  const auto m = models.current();
+  const auto m = r.models.current();
   auto j = model_json(*rec, m ? m->version : "");
   if (m && m->version == v) {
     j["bank_size"] = m->bank->size();
@@ -42,12 +46,12 @@ Response get_model(ModelService& models, Request& req) {
   return Response::json(j);
 }
 
-Response activate(ModelService& models, Request& req) {
+Response activate(ModelRoutes& r, Request& req) {
   const auto v = version_param(req);
-  const auto before = models.current();
-  auto m = models.activate(v, req.actor);
+  const auto before = r.models.current();
+  auto m = r.models.activate(v, req.actor);
   // The whole model record (as GET /v1/models/{version} answers), plus what changed.
-  auto rec = models.get(m->version);
+  auto rec = r.models.get(m->version);
   nlohmann::json j = rec ? model_json(*rec, m->version) : nlohmann::json{{"version", m->version}};
   j["active"] = true;
   j["previous"] = before ? nlohmann::json(before->version) : nlohmann::json();
@@ -58,14 +62,10 @@ Response activate(ModelService& models, Request& req) {
 }  // namespace
 
 void register_model_routes(Router& router, ModelService& models) {
-  ModelService* ms = &models;
-  auto add = [&](const char* method, const char* path, Role role, const char* name,
-                 Response (*fn)(ModelService&, Request&)) {
-    router.add({method, path, role, name, [ms, fn](Request& r) { return fn(*ms, r); }});
-  };
-  add("GET", "/v1/models", Role::kRobot, "models_list", list_models);
-  add("GET", "/v1/models/{version}", Role::kRobot, "model_get", get_model);
-  add("POST", "/v1/models/{version}/activate", Role::kOperator, "model_activate", activate);
+  const auto r = std::make_shared<ModelRoutes>(ModelRoutes{models});
+  add_route(router, r, "GET", "/v1/models", Role::kRobot, "models_list", list_models);
+  add_route(router, r, "GET", "/v1/models/{version}", Role::kRobot, "model_get", get_model);
+  add_route(router, r, "POST", "/v1/models/{version}/activate", Role::kOperator, "model_activate", activate);
 }
 
 }  // namespace olivia::server

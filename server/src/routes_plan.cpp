@@ -348,14 +348,11 @@ Response embed_text(PlanRoutes& r, Request& req) {
 }  // namespace
 
 void register_plan_routes(Router& router, PlanService& plans, const ServerConfig& config, Metrics& metrics) {
-  auto r = std::make_shared<PlanRoutes>(PlanRoutes{plans, config, metrics});
-  auto add = [&](const char* path, const char* name, Response (*fn)(PlanRoutes&, Request&)) {
-    router.add({"POST", path, Role::kRobot, name, [r, fn](Request& q) { return fn(*r, q); }});
-  };
-  add("/v1/plan", "plan", plan);
-  add("/v1/retrieve", "retrieve", retrieve);
-  add("/v1/embed/image", "embed_image", embed_image);
-  add("/v1/embed/text", "embed_text", embed_text);
+  const auto r = std::make_shared<PlanRoutes>(PlanRoutes{plans, config, metrics});
+  add_route(router, r, "POST", "/v1/plan", Role::kRobot, "plan", plan);
+  add_route(router, r, "POST", "/v1/retrieve", Role::kRobot, "retrieve", retrieve);
+  add_route(router, r, "POST", "/v1/embed/image", Role::kRobot, "embed_image", embed_image);
+  add_route(router, r, "POST", "/v1/embed/text", Role::kRobot, "embed_text", embed_text);
 }
 
 }  // namespace olivia::server
