@@ -211,7 +211,7 @@ std::shared_ptr<const model::Pipeline> llu_update(const model::Pipeline& p, cons
   batch.n = b.n;
   const model::RetrievalScore before = model::evaluate_retrieval(*clip, batch);
   // The daemon's anchor: the batch's own frames (and its probe set, empty here).
-  const model::LluAnchor anchor = model::make_llu_anchor(*clip, b.images, b.n);
+  const model::LluAnchor anchor = model::make_llu_anchor(*clip, batch, {}, 0);
   model::llu_update(
       *clip, batch, a.llu, [](int step, double loss) { std::cerr << "llu step " << step << " SIT loss " << loss << "\n"; },
       &anchor);

@@ -98,17 +98,30 @@ int sc_clip_epoch(ClipModel& clip, AdamW& opt, const CaptionedImages& set, const
 
 // ---- Eq. 4: the LLU --------------------------------------------------------------
 
-LluAnchor make_llu_anchor(const ClipModel& clip, std::vector<float> images, int n) {
+LluAnchor make_llu_anchor(const ClipModel& clip, const CaptionedImages& batch, std::vector<float> extra_images,
+                          int extra) {
   LluAnchor a;
-  a.images = std::move(images);
-  a.n = n;
-  a.embeddings = n > 0 ? l2_normalize_forward(clip.visual.encode(a.images, n)) : Mat();
+  a.extra_images = std::move(extra_images);
+  a.extra = extra;
+  std::vector<float> all = batch.images;
+  all.insert(all.end(), a.extra_images.begin(), a.extra_images.end());
+  const int n = batch.n + extra;
+  a.embeddings = n > 0 ? l2_normalize_forward(clip.visual.encode(all, n)) : Mat();
   return a;
 }
 
 LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTuneSettings& s,
                      const std::function<void(int, double)>& on_step, const LluAnchor* anchor) {
-  const bool anchored = anchor && anchor->n > 0 && s.anchor_weight > 0;
+  const bool anchored = anchor && s.anchor_weight > 0;
+  if (anchored && anchor->embeddings.rows() != batch.n + anchor->extra)
+    throw ModelError(ErrorKind::kInvalidArgument, "llu_update: the anchor is not of this batch");
+  // Anchored, the batch's frames and the extra ones go through F_I together, once a step.
+  std::vector<float> images;
+  if (anchored) {
+    images = batch.images;
+    images.insert(images.end(), anchor->extra_images.begin(), anchor->extra_images.end());
+  }
+  const int n_images = anchored ? batch.n + anchor->extra : batch.n;
   check_batch(batch, 2, false, "llu_update");
   // mu is frozen (Eq. 4): AdamW skips it; restored however the loop ends.
   struct Freeze {
@@ -125,16 +138,17 @@ LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTu
     zero_grads(ps);
     ImageEncoder::Cache ic;
     TextEncoder::Cache tc;
-    const Mat img = clip.visual.forward(batch.images, batch.n, &ic);  // (N, D)
-    const Mat txt = clip.text.forward(batch.long_tokens, &tc);        // (N, D)
-    const SitLossResult r = sit_loss(img, txt, logit_scale, true);     // Eq. 4, mean over the batch
-    clip.visual.backward(r.d_image, ic);
-    clip.text.backward(r.d_text, tc);
+    const Mat img = clip.visual.forward(anchored ? images : batch.images, n_images, &ic);  // (N [+ N_e], D)
+    const Mat txt = clip.text.forward(batch.long_tokens, &tc);                             // (N, D)
+    const SitLossResult r = sit_loss(img.topRows(batch.n), txt, logit_scale, true);  // Eq. 4, mean over the batch
     if (anchored) {
-      ImageEncoder::Cache ac;
-      const Mat e = clip.visual.forward(anchor->images, anchor->n, &ac);
-      clip.visual.backward(anchor_loss(e, anchor->embeddings, s.anchor_weight).d_embedding, ac);
+      Mat d_img = anchor_loss(img, anchor->embeddings, s.anchor_weight).d_embedding;
+      d_img.topRows(batch.n) += r.d_image;
+      clip.visual.backward(d_img, ic);
+    } else {
+      clip.visual.backward(r.d_image, ic);
     }
+    clip.text.backward(r.d_text, tc);
     clip_grad_norm(ps, s.max_grad_norm);
     opt.step(ps);
     if (step == 1) res.loss_first = r.loss;

@@ -54,9 +54,7 @@ nlohmann::json JobService::run_llu_update(JobContext& ctx) {
   nlohmann::json loss_curve = nlohmann::json::array();  // [step, loss] of every step: the console's chart
   // The anchor: the batch's and the probe's frames, their E_I kept where the parent put
   // them (the frozen TPN reads E_I; model/finetune.hpp).
-  std::vector<float> anchor_images = batch.pairs.images;
-  anchor_images.insert(anchor_images.end(), probe.pairs.images.begin(), probe.pairs.images.end());
-  const model::LluAnchor anchor = model::make_llu_anchor(*clip, std::move(anchor_images), batch.n() + probe.n());
+  const model::LluAnchor anchor = model::make_llu_anchor(*clip, batch.pairs, probe.pairs.images, probe.n());
   model::llu_update(
       *clip, batch.pairs, settings,
       [&](int step, double step_loss) {

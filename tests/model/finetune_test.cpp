@@ -104,7 +104,7 @@ TEST(LluUpdate, TheAnchorHoldsTheAnchoredEmbeddings) {
   anchored.insert(anchored.end(), others.images.begin(), others.images.end());
   auto drift = [&](float weight, double* loss_drop) {
     auto clip = om::ClipModel::random(tiny(), 3);
-    const om::LluAnchor anchor = om::make_llu_anchor(*clip, anchored, 10);
+    const om::LluAnchor anchor = om::make_llu_anchor(*clip, batch, others.images, 4);
     EXPECT_EQ(anchor.embeddings.rows(), 10);
     om::FineTuneSettings s;
     s.lr = 3e-3f;
@@ -128,7 +128,7 @@ TEST(LluUpdate, TheAnchorHoldsTheAnchoredEmbeddings) {
   om::llu_update(*plain, batch, s);
   const Mat a = om::l2_normalize_forward(plain->visual.encode(anchored, 10));
   auto zero = om::ClipModel::random(tiny(), 3);
-  const om::LluAnchor anchor = om::make_llu_anchor(*zero, anchored, 10);
+  const om::LluAnchor anchor = om::make_llu_anchor(*zero, batch, others.images, 4);
   s.anchor_weight = 0.0f;
   om::llu_update(*zero, batch, s, {}, &anchor);
   EXPECT_EQ((om::l2_normalize_forward(zero->visual.encode(anchored, 10)) - a).cwiseAbs().maxCoeff(), 0.0f);

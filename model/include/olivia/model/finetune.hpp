@@ -97,12 +97,15 @@ struct LluResult {
 // (anchor_loss): the TPN, frozen, reads E_I, so the update is kept from moving its
 // input while F_T (and what of F_I the anchor leaves free) align the new captions.
 struct LluAnchor {
-  std::vector<float> images;  // (N, 3, R, R)
-  int n = 0;
-  Mat embeddings;             // (N, D), normalised: the encoder's before the update
+  std::vector<float> extra_images;  // frames anchored besides the batch's own (N_e, 3, R, R)
+  int extra = 0;                    // N_e
+  Mat embeddings;                   // (N_batch + N_e, D), normalised, the batch's rows first:
+                                    // the encoder's before the update
 };
-// The anchor of `images` (N of them) as `clip` embeds them now.
-LluAnchor make_llu_anchor(const ClipModel& clip, std::vector<float> images, int n);
+// The anchor of `batch`'s frames and `extra` more, as `clip` embeds them now. The batch's
+// frames go through the encoder once a step for both terms.
+LluAnchor make_llu_anchor(const ClipModel& clip, const CaptionedImages& batch, std::vector<float> extra_images,
+                          int extra);
 LluResult llu_update(ClipModel& clip, const CaptionedImages& batch, const FineTuneSettings& s,
                      const std::function<void(int step, double loss)>& on_step = {},
                      const LluAnchor* anchor = nullptr);
